@@ -1,0 +1,65 @@
+"""Input validation that works on concrete values and under ``jit`` alike.
+
+A failed check raises with a message naming the parameter, its value, the allowed range
+and the unit. Concrete (non-traced) inputs are checked eagerly in Python so the message
+carries the value; traced inputs are checked with ``eqx.error_if`` at run time.
+"""
+
+import math
+import warnings
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+class PdjaxInputError(ValueError):
+    """A physical parameter outside its allowed range."""
+
+
+def _concrete(x):
+    try:
+        return np.asarray(x, dtype=float)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
+        return None
+
+
+def _range_text(lo, hi, lo_open, hi_open):
+    left = "(" if lo_open else "["
+    right = ")" if hi_open else "]"
+    lo_s = "-inf" if lo == -math.inf else f"{lo:g}"
+    hi_s = "inf" if hi == math.inf else f"{hi:g}"
+    return f"{left}{lo_s}, {hi_s}{right}"
+
+
+def check_range(x, name, lo=-math.inf, hi=math.inf, unit="", lo_open=False, hi_open=False):
+    """Return ``x`` as a float64 array after checking ``lo <= x <= hi`` (open ends optional).
+
+    **Arguments:** ``x`` value(s); ``name`` parameter name for the message; ``lo``, ``hi``
+    bounds; ``unit`` unit text (``""`` for dimensionless); ``lo_open``, ``hi_open`` whether
+    the bound itself is excluded. **Raises** ``PdjaxInputError`` for concrete input, or an
+    ``EquinoxRuntimeError`` carrying the same text (without the value) under ``jit``.
+    """
+    x = jnp.asarray(x, dtype=jnp.float64)
+    unit_s = f" {unit}" if unit else " (dimensionless)"
+    allowed = _range_text(lo, hi, lo_open, hi_open)
+    bad_lo = (x <= lo) if lo_open else (x < lo)
+    bad_hi = (x >= hi) if hi_open else (x > hi)
+    concrete = _concrete(x)
+    if concrete is not None:
+        bad = np.asarray(bad_lo | bad_hi) | ~np.isfinite(concrete)
+        if bad.any():
+            value = concrete[bad].ravel()[0] if concrete.ndim else float(concrete)
+            value_s = f"{value:g} {unit}" if unit else f"{value:g}"
+            raise PdjaxInputError(f"{name} = {value_s} is outside the allowed range {allowed}{unit_s}")
+        return x
+    message = f"{name} is outside the allowed range {allowed}{unit_s} (or not finite)"
+    return eqx.error_if(x, jnp.any(bad_lo | bad_hi | ~jnp.isfinite(x)), message)
+
+
+def warn_if(condition, message):
+    """Emit a ``UserWarning`` when ``condition`` is concretely true (no-op under tracing)."""
+    c = _concrete(condition)
+    if c is not None and bool(np.any(c)):
+        warnings.warn(message, UserWarning, stacklevel=3)

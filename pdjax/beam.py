@@ -1,0 +1,163 @@
+"""Free–free Euler–Bernoulli beam with longitudinal holes (paper Sections 6.1 and 7).
+
+Analytic free–free modes (two rigid-body modes and the bending modes), section properties
+of the drilled rectangular section, an effective modulus calibrated to measured
+frequencies, and the particles as mass without stiffness.
+"""
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from pdjax._validate import check_range
+from pdjax.material import STEEL, Material
+from pdjax.packing import Hole
+
+#: The paper's measured natural frequencies of the solid (undrilled) beam, Hz (Section 7.2).
+SOLID_BEAM_FREQUENCIES_HZ = (331.6, 914.1, 1792.0, 2962.3, 4425.2, 6180.7)
+#: Damping ratios of the empty drilled beam, modes 1–5 (Table 3, first row).
+EMPTY_BEAM_DAMPING = (0.00298, 0.00250, 0.000571, 0.00112, 0.00113)
+
+
+def _free_free_roots(count):
+    """β_n L of cos(βL) cosh(βL) = 1, n = 1…count (Newton on the exact equation)."""
+    roots = []
+    for n in range(1, count + 1):
+        z = (n + 0.5) * math.pi
+        for _ in range(50):
+            # f = cos z − 1/cosh z (same roots, well scaled)
+            f = math.cos(z) - 1.0 / math.cosh(z)
+            df = -math.sin(z) + math.tanh(z) / math.cosh(z)
+            z -= f / df
+        roots.append(z)
+    return np.array(roots)
+
+
+class Section(eqx.Module):
+    """Rectangular section ``width`` × ``height`` (m) with circular ``holes`` removed.
+
+    ``holes`` is a tuple of ``Hole`` (their ``offset`` is the height of the hole's axis
+    above the mid-plane, ``lateral`` its position from the centre line).
+    """
+
+    width: Float[Array, ""]
+    height: Float[Array, ""]
+    holes: tuple
+
+    def __init__(self, width, height, holes=(), min_wall=0.5e-3):
+        self.width = check_range(width, "section width", 0.0, lo_open=True, unit="m")
+        self.height = check_range(height, "section height", 0.0, lo_open=True, unit="m")
+        self.holes = tuple(holes)
+        for i, h in enumerate(self.holes):
+            check_range(0.5 * self.height - (jnp.abs(h.offset) + h.radius), f"hole {i} wall (top/bottom)",
+                        min_wall, unit="m")
+            check_range(0.5 * self.width - (jnp.abs(h.lateral) + h.radius), f"hole {i} wall (side)",
+                        min_wall, unit="m")
+            for j in range(i):
+                o = self.holes[j]
+                gap = jnp.hypot(h.offset - o.offset, h.lateral - o.lateral) - h.radius - o.radius
+                check_range(gap, f"wall between holes {j} and {i}", min_wall, unit="m")
+
+    @property
+    def area(self):
+        return self.width * self.height - sum(math.pi * h.radius**2 for h in self.holes)
+
+    @property
+    def neutral_axis(self):
+        """Height of the drilled section's centroid above the mid-plane, m."""
+        return -sum(math.pi * h.radius**2 * h.offset for h in self.holes) / self.area
+
+    @property
+    def second_moment(self):
+        """Second moment of area about the drilled section's own neutral axis, m⁴."""
+        zn = self.neutral_axis
+        solid = self.width * self.height**3 / 12.0 + self.width * self.height * zn**2
+        return solid - sum(math.pi * h.radius**4 / 4.0 + math.pi * h.radius**2 * (h.offset - zn) ** 2
+                           for h in self.holes)
+
+
+class Beam(eqx.Module):
+    """A free–free beam of constant section.
+
+    **Fields:** ``length`` (m); ``section``; ``material``; ``modulus_scale`` the factor
+    on Young's modulus that calibrates Euler–Bernoulli theory to measured frequencies
+    (1 = nominal; see ``calibrated_modulus_scale``).
+    """
+
+    length: Float[Array, ""]
+    section: Section
+    material: Material
+    modulus_scale: Float[Array, ""]
+
+    def __init__(self, length, section, material=STEEL, modulus_scale=1.0):
+        self.length = check_range(length, "beam length", 0.0, lo_open=True, unit="m")
+        self.section = section
+        self.material = material
+        self.modulus_scale = check_range(modulus_scale, "modulus_scale", 0.0, lo_open=True)
+
+    @property
+    def mass_per_length(self):
+        return self.material.density * self.section.area
+
+    @property
+    def bending_stiffness(self):
+        return self.modulus_scale * self.material.youngs_modulus * self.section.second_moment
+
+    def bending_frequencies(self, count, added_mass_per_length=0.0):
+        """First ``count`` elastic natural frequencies with a uniform added mass, Hz."""
+        beta = jnp.asarray(_free_free_roots(count)) / self.length
+        mu = self.mass_per_length + added_mass_per_length
+        return beta**2 * jnp.sqrt(self.bending_stiffness / mu) / (2.0 * math.pi)
+
+
+def free_free_shapes(x, length, count):
+    """Free–free bending mode shapes and their first two derivatives at ``x``.
+
+    Classical normalisation ∫₀ᴸ φ² dx = L (φ = 2 at the free ends), written in a form that
+    stays accurate for high modes (no cosh − sinh cancellation). **Returns**
+    ``(phi, dphi, ddphi)``, each of shape (count, *x.shape), in 1, 1/m and 1/m².
+    """
+    bl = jnp.asarray(_free_free_roots(count))
+    bL = bl.reshape((-1,) + (1,) * jnp.ndim(x))
+    beta = bL / length
+    sigma = (jnp.cosh(bL) - jnp.cos(bL)) / (jnp.sinh(bL) - jnp.sin(bL))
+    one_minus_sigma = (-jnp.exp(-bL) - jnp.sin(bL) + jnp.cos(bL)) / (jnp.sinh(bL) - jnp.sin(bL))
+    bx = beta * x
+    grow = 0.5 * one_minus_sigma * jnp.exp(bx)  # (1 − σ)/2 e^{βx}, bounded
+    decay = 0.5 * (1.0 + sigma) * jnp.exp(-bx)
+    c, s = jnp.cos(bx), jnp.sin(bx)
+    phi = c - sigma * s + decay + grow
+    dphi = beta * (-s - sigma * c - decay + grow)
+    ddphi = beta**2 * (-c + sigma * s + decay + grow)
+    return phi, dphi, ddphi
+
+
+def calibrated_modulus_scale(beam: Beam, measured_hz, solid_section: Section):
+    """Least-squares (in log frequency) modulus factor matching measured solid-beam modes.
+
+    Euler–Bernoulli frequencies scale as √E, so the factor is exp(2·mean ln(f_meas/f_EB))
+    over the given modes, computed on the solid section. **Returns** the dimensionless scale.
+    """
+    solid = Beam(beam.length, solid_section, beam.material, 1.0)
+    measured = jnp.asarray(measured_hz)
+    nominal = solid.bending_frequencies(measured.shape[0])
+    return jnp.exp(2.0 * jnp.mean(jnp.log(measured / nominal)))
+
+
+def paper_beam(modulus_scale=None, hole_offset=0.0, hole_spacing=12.5e-3):
+    """The paper's test beam: steel 500 × 50 × 15 mm with three 6 mm through-holes.
+
+    The hole layout (Fig. 12, missing) is assumed: axes on the mid-plane (``hole_offset``
+    = 0) at lateral positions −12.5, 0, +12.5 mm. Default ``modulus_scale`` is calibrated
+    to the measured solid-beam frequencies (modes 1–5). Drilled mass is 2.594 kg as measured.
+    """
+    length, width, height = 0.5, 0.05, 0.015
+    holes = tuple(Hole(6e-3, length, offset=hole_offset, lateral=k * hole_spacing) for k in (-1, 0, 1))
+    section = Section(width, height, holes)
+    beam = Beam(length, section, STEEL)
+    if modulus_scale is None:
+        modulus_scale = calibrated_modulus_scale(beam, SOLID_BEAM_FREQUENCIES_HZ[:5], Section(width, height))
+    return Beam(length, section, STEEL, modulus_scale)

@@ -1,0 +1,137 @@
+"""Sphere–wall impacts: smoothed Hertz contact with restitution-consistent damping, and the
+paper's equivalent row of larger spheres (Section 5, Fig. 10).
+
+Contact law (docs/MODEL.md, "Impacts"), for penetration δ and its rate δ̇:
+
+    F = max(k δ̃^{3/2} + α(e) √(m k) δ̃^{1/4} δ̇, 0),     δ̃ = softplus_w(δ),
+
+with k = (4/3) E* √R* the Hertz stiffness. This is Tsuji's non-linear damping: by scaling,
+the restitution coefficient it produces depends on α alone, never on the impact velocity,
+so α(e) is tabulated once from the dimensionless impact X'' = −max(X^{3/2} + α X^{1/4} X', 0)
+and inverted. δ̃ is C∞ and within w·log 2 of max(δ, 0); w is the documented smoothing length.
+"""
+
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from pdjax._smooth import safe_pow, softplus
+from pdjax._validate import check_range
+from pdjax.material import Material
+from pdjax.packing import Hole, ParticleBed, fill_height, particle_mass
+
+#: Default contact smoothing length, m: well below the ~1e-8 m vibration amplitudes and
+#: Hertz penetrations of the paper's beam (docs/MODEL.md).
+CONTACT_SMOOTHING = 1e-11
+
+
+def _restitution_table(num=80):
+    """e(α) for the dimensionless Tsuji impact, by RK4 (numpy, run once at import)."""
+    alpha = np.concatenate([[0.0], np.geomspace(1e-3, 3.0, num - 1)])
+    dt = 2e-4
+    x = np.zeros_like(alpha)
+    v = np.ones_like(alpha)
+    e = np.full_like(alpha, np.nan)
+
+    def acc(x, v):
+        xp = np.maximum(x, 0.0)
+        return -np.maximum(xp**1.5 + alpha * xp**0.25 * v, 0.0)
+
+    for _ in range(int(20.0 / dt)):
+        k1x, k1v = v, acc(x, v)
+        k2x, k2v = v + 0.5 * dt * k1v, acc(x + 0.5 * dt * k1x, v + 0.5 * dt * k1v)
+        k3x, k3v = v + 0.5 * dt * k2v, acc(x + 0.5 * dt * k2x, v + 0.5 * dt * k2v)
+        k4x, k4v = v + dt * k3v, acc(x + dt * k3x, v + dt * k3v)
+        x_new = x + dt / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        v_new = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        left = np.isnan(e) & (x_new < 0.0) & (x > 0.0)
+        e = np.where(left, -v_new, e)  # out of contact the velocity is constant
+        x, v = x_new, v_new
+        if not np.isnan(e).any():
+            break
+    return alpha, e
+
+
+_ALPHA, _E = _restitution_table()
+
+
+def damping_coefficient(restitution):
+    """Tsuji damping factor α(e) giving restitution e (dimensionless), e ∈ [e_min, 1]."""
+    e = check_range(restitution, "restitution e", float(_E.min()), 1.0)
+    # _E decreases with _ALPHA; interpolate on the increasing reversed table.
+    return jnp.interp(e, jnp.asarray(_E[::-1]), jnp.asarray(_ALPHA[::-1]))
+
+
+def effective_modulus(a: Material, b: Material):
+    """Hertz contact modulus E* = 1/((1 − ν_a²)/E_a + (1 − ν_b²)/E_b), Pa."""
+    return 1.0 / (1.0 / a.contact_modulus + 1.0 / b.contact_modulus)
+
+
+def hertz_stiffness(modulus, radius):
+    """k = (4/3) E* √R* for a sphere of ``radius`` R* (m) on a flat, N/m^1.5."""
+    return 4.0 / 3.0 * modulus * jnp.sqrt(radius)
+
+
+def contact_force(penetration, rate, stiffness, mass, restitution, smoothing=CONTACT_SMOOTHING):
+    """Compressive contact force, N (≥ 0), from penetration (m) and its rate (m/s)."""
+    d = softplus(penetration, smoothing)
+    alpha = damping_coefficient(restitution)
+    force = stiffness * safe_pow(d, 1.5) + alpha * jnp.sqrt(mass * stiffness) * safe_pow(d, 0.25) * rate
+    return jnp.maximum(force, 0.0)
+
+
+class EquivalentSpheres(eqx.Module):
+    """The paper's single row of larger spheres standing in for one hole's bed (Fig. 10).
+
+    ``count`` spheres of equal ``mass`` (total = the bed's particle mass) and ``diameter``
+    equal to the bed's fill height H, resting on the hole's bottom line at ``positions``
+    (centres of equal parts of the filled extent, m), with a vertical ``gap`` 2R − H to the
+    top of the hole (zero at full packing). They move across the hole only and meet the
+    wall with ``stiffness`` (Hertz, from ``modulus``) and ``restitution``.
+    """
+
+    positions: Float[Array, " n"]
+    mass: Float[Array, ""]
+    diameter: Float[Array, ""]
+    gap: Float[Array, ""]
+    stiffness: Float[Array, ""]
+    restitution: Float[Array, ""]
+    smoothing: Float[Array, ""]
+
+    def wall_force(self, relative_position, relative_velocity):
+        """Force on each sphere from the hole wall, N (upwards positive).
+
+        ``relative_position`` u = sphere height minus the wall's (m), 0 when resting on the
+        bottom without load; contacts: bottom at u < 0, top at u > gap.
+        """
+        u, v = relative_position, relative_velocity
+        bottom = contact_force(-u, -v, self.stiffness, self.mass, self.restitution, self.smoothing)
+        top = contact_force(u - self.gap, v, self.stiffness, self.mass, self.restitution, self.smoothing)
+        return bottom - top
+
+
+def equivalent_spheres(bed: ParticleBed, hole: Hole, wall: Material, count: int = 5, restitution=0.6,
+                       modulus=None, smoothing=CONTACT_SMOOTHING):
+    """Build the equivalent spheres of ``bed`` in ``hole`` against a ``wall`` material.
+
+    **Arguments:** ``count`` spheres per hole (static); ``restitution`` e; ``modulus`` the
+    contact modulus E* in Pa (default: Hertz value of the particle and wall materials; a
+    granular bed is far softer, see docs/MODEL.md); ``smoothing`` w in m.
+    """
+    height = fill_height(bed.packing, hole.radius)
+    modulus = effective_modulus(bed.material, wall) if modulus is None else check_range(
+        modulus, "contact modulus", 0.0, lo_open=True, unit="Pa")
+    centres = (jnp.arange(count) + 0.5) / count
+    return EquivalentSpheres(
+        positions=hole.fill_start + hole.fill_length * centres,
+        mass=particle_mass(bed, hole) / count,
+        diameter=height,
+        gap=2.0 * hole.radius - height,
+        stiffness=hertz_stiffness(modulus, 0.5 * height),
+        restitution=check_range(restitution, "restitution e", float(_E.min()), 1.0),
+        smoothing=check_range(smoothing, "contact smoothing", 0.0, lo_open=True, unit="m"),
+    )
+
+
