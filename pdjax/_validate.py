@@ -28,8 +28,8 @@ def _concrete(x):
 def _range_text(lo, hi, lo_open, hi_open):
     left = "(" if lo_open else "["
     right = ")" if hi_open else "]"
-    lo_s = "-inf" if lo == -math.inf else f"{lo:g}"
-    hi_s = "inf" if hi == math.inf else f"{hi:g}"
+    lo_s = "-inf" if lo == -math.inf else f"{lo:.4g}"
+    hi_s = "inf" if hi == math.inf else f"{hi:.4g}"
     return f"{left}{lo_s}, {hi_s}{right}"
 
 
@@ -41,19 +41,20 @@ def check_range(x, name, lo=-math.inf, hi=math.inf, unit="", lo_open=False, hi_o
     the bound itself is excluded. **Raises** ``PdjaxInputError`` for concrete input, or an
     ``EquinoxRuntimeError`` carrying the same text (without the value) under ``jit``.
     """
-    x = jnp.asarray(x, dtype=jnp.float64)
     unit_s = f" {unit}" if unit else " (dimensionless)"
     allowed = _range_text(lo, hi, lo_open, hi_open)
-    bad_lo = (x <= lo) if lo_open else (x < lo)
-    bad_hi = (x >= hi) if hi_open else (x > hi)
     concrete = _concrete(x)
     if concrete is not None:
-        bad = np.asarray(bad_lo | bad_hi) | ~np.isfinite(concrete)
+        bad = ((concrete <= lo) if lo_open else (concrete < lo)) | ((concrete >= hi) if hi_open else (concrete > hi))
+        bad = bad | ~np.isfinite(concrete)
         if bad.any():
             value = concrete[bad].ravel()[0] if concrete.ndim else float(concrete)
             value_s = f"{value:g} {unit}" if unit else f"{value:g}"
             raise PdjaxInputError(f"{name} = {value_s} is outside the allowed range {allowed}{unit_s}")
-        return x
+        return jnp.asarray(x, dtype=jnp.float64)
+    x = jnp.asarray(x, dtype=jnp.float64)
+    bad_lo = (x <= lo) if lo_open else (x < lo)
+    bad_hi = (x >= hi) if hi_open else (x > hi)
     message = f"{name} is outside the allowed range {allowed}{unit_s} (or not finite)"
     return eqx.error_if(x, jnp.any(bad_lo | bad_hi | ~jnp.isfinite(x)), message)
 

@@ -3,12 +3,13 @@ paper's equivalent row of larger spheres (Section 5, Fig. 10).
 
 Contact law (docs/MODEL.md, "Impacts"), for penetration δ and its rate δ̇:
 
-    F = max(k δ̃^{3/2} + α(e) √(m k) δ̃^{1/4} δ̇, 0),     δ̃ = softplus_w(δ),
+    F = max(k δ̃^{3/2} + α(e) √(m k) g δ̃^{1/4} δ̇, 0),     δ̃ = softplus_w(δ),
 
 with k = (4/3) E* √R* the Hertz stiffness. This is Tsuji's non-linear damping: by scaling,
 the restitution coefficient it produces depends on α alone, never on the impact velocity,
 so α(e) is tabulated once from the dimensionless impact X'' = −max(X^{3/2} + α X^{1/4} X', 0)
-and inverted. δ̃ is C∞ and within w·log 2 of max(δ, 0); w is the documented smoothing length.
+and inverted. δ̃ is C∞ and within w·log 2 of max(δ, 0); w is the documented smoothing length;
+g = δ̃/(δ̃ + w) keeps the damping term from acting ahead of contact (``contact_law``).
 """
 
 
@@ -17,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax._smooth import safe_pow, softplus
+from pdjax._smooth import softplus
 from pdjax._validate import check_range
 from pdjax.material import Material
 from pdjax.packing import Hole, ParticleBed, fill_height, particle_mass
@@ -51,6 +52,7 @@ def _restitution_table(num=80):
         x, v = x_new, v_new
         if not np.isnan(e).any():
             break
+    e[0] = 1.0  # α = 0 is exactly elastic; the integrator's 1e-12 error is not physics
     return alpha, e
 
 
@@ -74,12 +76,38 @@ def hertz_stiffness(modulus, radius):
     return 4.0 / 3.0 * modulus * jnp.sqrt(radius)
 
 
-def contact_force(penetration, rate, stiffness, mass, restitution, smoothing=CONTACT_SMOOTHING):
-    """Compressive contact force, N (≥ 0), from penetration (m) and its rate (m/s)."""
+def contact_law(penetration, rate, stiffness, damping, smoothing=CONTACT_SMOOTHING):
+    """Total and elastic contact force, N: the one implementation every contact uses.
+
+    total = max(k δ̃^{3/2} + c g(δ̃) δ̃^{1/4} δ̇, 0), elastic = k δ̃^{3/2}, with
+    δ̃ = softplus_w(δ) and c = α√(mk) (``damping``, N·s/m^{5/4}). The gate
+    g = δ̃/(δ̃ + w) makes the damping term vanish as e^{5δ/4w} ahead of contact (the bare
+    δ̃^{1/4} would decay only as e^{δ/4w} and brake an approaching sphere before it
+    touches); for δ ≫ w, g = 1 − O(w/δ).
+    """
     d = softplus(penetration, smoothing)
-    alpha = damping_coefficient(restitution)
-    force = stiffness * safe_pow(d, 1.5) + alpha * jnp.sqrt(mass * stiffness) * safe_pow(d, 0.25) * rate
-    return jnp.maximum(force, 0.0)
+    root = jnp.sqrt(jnp.sqrt(d))  # δ̃^{1/4}; δ̃ > 0 always
+    elastic = stiffness * d * root * root
+    total = jnp.maximum(elastic + damping * d / (d + smoothing) * root * rate, 0.0)
+    return total, elastic
+
+
+def hertz_force(penetration, stiffness, smoothing=CONTACT_SMOOTHING):
+    """Elastic Hertz force k δ̃^{3/2} on the smoothed penetration δ̃ = softplus_w(δ), N."""
+    return contact_law(penetration, 0.0, stiffness, 0.0, smoothing)[1]
+
+
+def damped_contact_force(penetration, rate, stiffness, mass, alpha, smoothing=CONTACT_SMOOTHING):
+    """Compressive Tsuji contact force with damping factor ``alpha``, N (≥ 0)."""
+    return contact_law(penetration, rate, stiffness, alpha * jnp.sqrt(mass * stiffness), smoothing)[0]
+
+
+def contact_force(penetration, rate, stiffness, mass, restitution, smoothing=CONTACT_SMOOTHING):
+    """Compressive contact force, N (≥ 0), from penetration (m) and its rate (m/s).
+
+    ``mass`` is the impacting mass (kg), ``restitution`` the coefficient e it reproduces.
+    """
+    return damped_contact_force(penetration, rate, stiffness, mass, damping_coefficient(restitution), smoothing)
 
 
 class EquivalentSpheres(eqx.Module):

@@ -19,6 +19,8 @@ from pdjax.material import DIAMETER_RANGE, PRESSURE_COEFFICIENT, WALL_FRICTION, 
 PSI_MIN = math.pi / 6.0  # 0.5236, simple cubic layers, s = 2r
 PSI_MAX = math.pi / (3.0 * math.sqrt(2.0))  # 0.7405, close-packed layers, s = (2√6/3) r
 PSI_SETTLED = 0.625
+#: Accepted ψ: from the simple-cubic value to the paper's printed maximum 0.7406.
+PSI_RANGE = (PSI_MIN, 0.7406)
 S_MAX = 2.0  # layer spacing / particle radius at PSI_MIN
 S_MIN = 2.0 * math.sqrt(6.0) / 3.0  # 1.633 at PSI_MAX
 
@@ -47,7 +49,7 @@ class Hole(eqx.Module):
         self.fill_end = check_range(fill_end, "fill_end", 0.0, unit="m")
         check_range(self.fill_end - self.fill_start, "fill extent (fill_end - fill_start)", 0.0,
                     lo_open=True, unit="m")
-        check_range(self.length - self.fill_end, "hole length - fill_end", 0.0, unit="m")
+        check_range(self.fill_end, "fill_end", 0.0, float(self.length), unit="m")
         self.offset = jnp.asarray(offset, jnp.float64)
         self.lateral = jnp.asarray(lateral, jnp.float64)
 
@@ -84,7 +86,7 @@ class ParticleBed(eqx.Module):
         self.material = material
         self.diameter = check_range(diameter, "particle diameter", *DIAMETER_RANGE, unit="m")
         self.packing = check_range(packing, "packing ratio Theta", 0.0, 1.0, lo_open=True)
-        self.filling_ratio = check_range(filling_ratio, "filling ratio psi", round(PSI_MIN, 4), round(PSI_MAX, 4))
+        self.filling_ratio = check_range(filling_ratio, "filling ratio psi", *PSI_RANGE)
         self.friction = (internal_friction(material, self.diameter) if friction is None
                          else check_range(friction, "internal friction mu", 0.0, lo_open=True))
         self.wall_friction = check_range(wall_friction, "wall friction mu_w", 0.0, lo_open=True)
@@ -112,7 +114,7 @@ def layer_spacing(filling_ratio, particle_radius):
     Eq. (3) solved exactly: s = r [S_MAX + (ψ - ψ_min)(S_MIN - S_MAX)/(ψ_max - ψ_min)],
     i.e. eq. (4) s ≈ (2.886 - 1.691ψ) r and eq. (5) s ≈ 1.83 r at ψ = 0.625. Metres.
     """
-    psi = check_range(filling_ratio, "filling ratio psi", round(PSI_MIN, 4), round(PSI_MAX, 4))
+    psi = check_range(filling_ratio, "filling ratio psi", *PSI_RANGE)
     slope = (S_MIN - S_MAX) / (PSI_MAX - PSI_MIN)
     return particle_radius * (S_MAX + (psi - PSI_MIN) * slope)
 

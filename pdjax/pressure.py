@@ -60,7 +60,7 @@ def vertical_pressure_ode(depth, surface_depth, radius, bulk_density, wall_frict
     dP/dφ = ρ_b a R sin φ − k P (k = K_a μ_w), whose solution from φ0 is
     P = ρ_b a R/(1 + k²) [(k sin φ − cos φ) − (k sin φ0 − cos φ0) e^{−k(φ − φ0)}].
     Unlike eq. (7') it does not vanish at the bottom: it peaks just above it and falls to
-    ρ_b a R (1 + cos φ0 − k sin φ0 ...)/(1 + k²) > 0 at h = 2R.
+    P(2R) = ρ_b a R [1 + (cos φ0 − k sin φ0) e^{−k(π − φ0)}]/(1 + k²) > 0.
     """
     k = pressure_coefficient * wall_friction
     phi = jnp.arccos(jnp.clip(1.0 - depth / radius, -1.0, 1.0))

@@ -1,4 +1,4 @@
-"""Shared fixtures for the pdjax test-suite.
+"""Shared constants and helpers for the pdjax test-suite.
 
 Importing pdjax first switches JAX to float64, which every tolerance below relies on.
 """
@@ -6,10 +6,6 @@ Importing pdjax first switches JAX to float64, which every tolerance below relie
 import pdjax  # noqa: F401  (enables jax_enable_x64 before any array is created)
 
 import jax
-import pytest
-
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import Hole, ParticleBed
 
 assert jax.config.jax_enable_x64, "importing pdjax must enable float64"
 
@@ -23,12 +19,3 @@ def central_difference(f, x, step):
     """(f(x + h) - f(x - h)) / 2h with a float step, evaluated in float64."""
     return (float(f(x + step)) - float(f(x - step))) / (2.0 * step)
 
-
-@pytest.fixture(scope="session")
-def beam_hole():
-    return Hole(HOLE_DIAMETER, BEAM_LENGTH)
-
-
-@pytest.fixture(scope="session")
-def wc_bed():
-    return ParticleBed(TUNGSTEN_CARBIDE, 0.3e-3, 0.9)

@@ -50,7 +50,8 @@ def eq3_spacing(psi, r):
     """Eq. (3) solved for s with the paper's printed limits, written out independently."""
     s_max, s_min = 2.0 * r, 2.0 * math.sqrt(6.0) / 3.0 * r
     psi_min, psi_max = math.pi / 6.0, math.pi / (3.0 * math.sqrt(2.0))
-    return s_min + (psi_max - psi) * (s_min - s_max) / (psi_min - psi_max) * -1.0 * -1.0
+    # (ψ_max - ψ_min)/(s_min - s_max) = (ψ_max - ψ)/(s_min - s)  =>  s = s_min - (ψ_max - ψ)(s_min - s_max)/(ψ_max - ψ_min)
+    return s_min - (psi_max - psi) * (s_min - s_max) / (psi_max - psi_min)
 
 
 THETA_GRID = np.array([1e-6, 1e-4, 1e-2, 0.05, 0.2, 0.37, 0.5, 0.63, 0.8, 0.95, 0.999, 1.0])
@@ -261,9 +262,10 @@ def test_layer_weight_sum_grad(diameter, packing):
     g_d, g_t = (float(v) for v in _weight_sum_grad(diameter, packing))
     assert np.isfinite(g_d) and np.isfinite(g_t)
     fd_d = central_difference(lambda d: _weight_sum_j(d, packing), diameter, 1e-7 * diameter)
-    fd_t = central_difference(lambda t: _weight_sum_j(diameter, t), packing, 1e-7 * packing)
     assert g_d == pytest.approx(fd_d, rel=1e-5)
-    assert g_t == pytest.approx(fd_t, rel=1e-5)
+    if packing < 1.0:  # Θ = 1 is the end of the domain: no central difference there
+        fd_t = central_difference(lambda t: _weight_sum_j(diameter, t), packing, 1e-7 * packing)
+        assert g_t == pytest.approx(fd_t, rel=1e-5)
     # analytic: d(sum)/d(H/s) = 6 f (1 - f); H/s ∝ 1/φ, dH/dΘ = πR²/b(H)
     dsum = 6 * frac * (1 - frac)
     assert g_d == pytest.approx(-dsum * ratio / diameter, rel=1e-5)

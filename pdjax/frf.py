@@ -1,0 +1,121 @@
+"""From response to damping, as the experiment did: H1 FRF, half-power bandwidth, ring-down.
+
+All functions are jnp and differentiable in the signal values (line selection is piecewise
+constant; the interpolated crossings carry the gradient).
+"""
+
+import math
+
+import jax.numpy as jnp
+
+from pdjax._validate import check_range
+
+
+def _frames(x, segment, step):
+    count = (x.shape[-1] - segment) // step + 1
+    index = jnp.arange(segment)[None, :] + step * jnp.arange(count)[:, None]
+    return x[..., index]
+
+
+def welch_h1(response, force, sample_rate, segment_length, overlap=0.5, window="hann"):
+    """H1 estimate S_xf/S_ff from windowed, ``overlap``-overlapping Welch segments.
+
+    **Arguments:** ``response`` (..., T) and ``force`` (T,) sampled at ``sample_rate`` Hz;
+    ``segment_length`` samples (static); ``window`` "hann" (random excitation) or
+    "boxcar" (periodic excitation, segments of whole periods, overlap 0: leakage-free).
+    **Returns** ``(freqs, H, coherence)``: frequencies
+    in Hz, the complex FRF (response unit per N) and the ordinary coherence γ².
+    """
+    segment = int(segment_length)
+    if segment > force.shape[-1]:
+        raise ValueError(f"segment_length = {segment} samples exceeds the record length {force.shape[-1]}")
+    step = max(1, int(round(segment * (1.0 - overlap))))
+    if window == "hann":
+        window = 0.5 - 0.5 * jnp.cos(2.0 * math.pi * jnp.arange(segment) / segment)
+    elif window == "boxcar":
+        window = jnp.ones(segment)
+    else:
+        raise ValueError(f"window = {window!r} is not one of 'hann', 'boxcar'")
+    fx = jnp.fft.rfft(_frames(response, segment, step) * window, axis=-1)
+    ff = jnp.fft.rfft(_frames(force, segment, step) * window, axis=-1)
+    s_xf = jnp.mean(fx * jnp.conj(ff), axis=-2)
+    s_ff = jnp.mean(jnp.abs(ff) ** 2, axis=-2)
+    s_xx = jnp.mean(jnp.abs(fx) ** 2, axis=-2)
+    freqs = jnp.fft.rfftfreq(segment, 1.0 / sample_rate)
+    h = s_xf / jnp.where(s_ff > 0, s_ff, 1.0)
+    coherence = jnp.abs(s_xf) ** 2 / jnp.where(s_ff * s_xx > 0, s_ff * s_xx, 1.0)
+    return freqs, h, coherence
+
+
+def modal_frf(freqs, omega, zeta, phi_out, phi_in, kind="acceleration"):
+    """Analytic modal FRF Σ_k φ_k(out)φ_k(in)/(ω_k² − ω² + 2iζ_kω_kω), times (iω)^p.
+
+    ``kind``: "displacement" (receptance), "velocity" (mobility) or "acceleration"
+    (accelerance). ``omega`` rad/s, ``freqs`` Hz; modes with ω_k = 0 are rigid-body modes.
+    """
+    w = 2.0 * math.pi * jnp.asarray(freqs)[..., None]
+    receptance = jnp.sum(phi_out * phi_in / (omega**2 - w**2 + 2j * zeta * omega * w), axis=-1)
+    power = {"displacement": 0, "velocity": 1, "acceleration": 2}[kind]
+    return receptance * (1j * w[..., 0]) ** power
+
+
+def half_power(freqs, frf, f_lo, f_hi):
+    """Natural frequency and damping ratio of the peak of |frf| inside [f_lo, f_hi] Hz.
+
+    The peak is refined by a parabola through the three highest lines; the half-power
+    frequencies f₁ < f_n < f₂ where |H| = |H|_max/√2 are interpolated linearly between
+    lines; ζ = (f₂ − f₁)/(2 f_n), the paper's ζ = Δω/2ω_n. A crossing missing inside the
+    band returns NaN (check with ``jnp.isfinite``). **Returns** ``(f_n, zeta)``.
+    """
+    mag = jnp.abs(frf)
+    df = freqs[1] - freqs[0]
+    idx = jnp.arange(freqs.shape[0])
+    band = (freqs >= f_lo) & (freqs <= f_hi)
+    p = jnp.argmax(jnp.where(band, mag, -jnp.inf))
+    pm, p0, pp = mag[jnp.maximum(p - 1, 0)], mag[p], mag[jnp.minimum(p + 1, freqs.shape[0] - 1)]
+    curvature = pm - 2.0 * p0 + pp
+    shift = jnp.where(curvature < 0, 0.5 * (pm - pp) / jnp.where(curvature < 0, curvature, -1.0), 0.0)
+    shift = jnp.clip(shift, -0.5, 0.5)
+    f_n = freqs[p] + shift * df
+    peak = p0 - 0.25 * (pm - pp) * shift
+    threshold = peak / math.sqrt(2.0)
+    below = (mag < threshold) & band
+    i_left = jnp.max(jnp.where(below & (idx < p), idx, -1))
+    i_right = jnp.min(jnp.where(below & (idx > p), idx, freqs.shape[0]))
+    il, ir = jnp.clip(i_left, 0, freqs.shape[0] - 2), jnp.clip(i_right, 1, freqs.shape[0] - 1)
+    f1 = freqs[il] + (threshold - mag[il]) / (mag[il + 1] - mag[il]) * df
+    f2 = freqs[ir - 1] + (mag[ir - 1] - threshold) / (mag[ir - 1] - mag[ir]) * df
+    found = (i_left >= 0) & (i_right < freqs.shape[0])
+    zeta = jnp.where(found, (f2 - f1) / (2.0 * f_n), jnp.nan)
+    return f_n, zeta
+
+
+def ring_down(signal, sample_rate, f_lo, f_hi, start=0.05, stop=0.6):
+    """Damping ratio from the free decay of one mode: Hilbert envelope, log-linear fit.
+
+    The signal is band-passed to [f_lo, f_hi] Hz (ideal filter in the frequency domain), its
+    envelope |analytic signal| is taken, and ln(envelope) is fitted by least squares
+    between the fractions ``start`` and ``stop`` of the record (away from filter edge
+    effects). **Returns** ``(f_n, zeta)`` with f_n the mean instantaneous frequency.
+    """
+    check_range(f_hi - f_lo, "f_hi - f_lo", 0.0, lo_open=True, unit="Hz")
+    n = signal.shape[-1]
+    spectrum = jnp.fft.fft(signal)
+    freqs = jnp.fft.fftfreq(n, 1.0 / sample_rate)
+    keep = (freqs >= f_lo) & (freqs <= f_hi)
+    analytic = jnp.fft.ifft(jnp.where(keep, 2.0 * spectrum, 0.0))
+    t = jnp.arange(n) / sample_rate
+    sel = (t >= start * t[-1]) & (t <= stop * t[-1])
+    log_env = jnp.log(jnp.abs(analytic) + 1e-300)
+    phase = jnp.unwrap(jnp.angle(analytic))
+    w = sel.astype(t.dtype)
+
+    def slope(y):
+        tm = jnp.sum(w * t) / jnp.sum(w)
+        ym = jnp.sum(w * y) / jnp.sum(w)
+        return jnp.sum(w * (t - tm) * (y - ym)) / jnp.sum(w * (t - tm) ** 2)
+
+    sigma = -slope(log_env)
+    omega_d = slope(phase)
+    omega_n = jnp.sqrt(omega_d**2 + sigma**2)
+    return omega_n / (2.0 * math.pi), sigma / omega_n

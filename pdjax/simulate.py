@@ -1,0 +1,289 @@
+"""Coupled particle–beam simulation in modal coordinates with diffrax (paper Section 6).
+
+Equations of motion (docs/MODEL.md, "Coupled simulation"). With mass-normalised free–free
+modes φ_k of the drilled beam (two rigid-body modes first), modal coordinates q_k and the
+equivalent spheres' heights z_j (in the frame of the suspended beam, gravity g):
+
+    q̈_k = −2ζ_kω_k q̇_k − ω_k² q_k + φ_k(x_e) F(t) − Σ_j φ_k(a_j)(F_j − m_j g) + Q_k
+    z̈_j = F_j/m_j − g,           F_j = wall force on sphere j at u_j = z_j − w(a_j)
+    Q_k = −Σ_n W_n s T_n tanh(s γ̇_n / v_ε) ψ_k(x_n),   γ̇_n = Σ_k ψ_k(x_n) q̇_k
+
+ψ_k = φ_k' − (mean of φ_k' over the fill) is the modal relative slope at the shear
+quadrature nodes x_n, T_n the friction force per length of the hole the node belongs to.
+The support reaction of the suspension balances the spheres' static weight. Five energy
+states are integrated with the motion: work input, structural, shear and impact
+dissipation, and elastic contact energy, so the ledger closes to integration accuracy.
+"""
+
+import math
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from pdjax._validate import check_range
+from pdjax.beam import EMPTY_BEAM_DAMPING, Beam, free_free_shapes
+from pdjax.impact import CONTACT_SMOOTHING, contact_law, damping_coefficient, equivalent_spheres
+from pdjax.packing import ParticleBed, check_bed_in_hole, layer_spacing
+from pdjax.pressure import GRAVITY
+from pdjax.shear import fill_quadrature, relative_slope, shear_force_per_length
+
+#: Default points of the paper's beam (Fig. 14 is missing; docs/MODEL.md): excitation
+#: 10 mm from one end, measurement points #1–#3, all chosen off the nodes of modes 1–5.
+EXCITATION_X = 0.01
+MEASUREMENT_X = (0.49, 0.37, 0.13)
+#: Regularisation velocity of the Coulomb law, m/s: ~1 % of the inter-layer slip rates.
+SLIP_RATE_SMOOTHING = 1e-7
+
+
+class ModalSystem(eqx.Module):
+    """Every array the right-hand side needs: a pure pytree, built by ``modal_system``."""
+
+    omega: Float[Array, " k"]  # rad/s, rigid modes 0
+    zeta: Float[Array, " k"]
+    phi_force: Float[Array, " k"]
+    phi_measure: Float[Array, "k m"]
+    phi_spheres: Float[Array, "k j"]
+    psi_shear: Float[Array, "k n"]  # relative slope at the shear nodes, 1/(m·√kg)
+    shear_weight: Float[Array, " n"]  # W_n s T_n, N·m
+    layer_spacing: Float[Array, " n"]  # s at each node, m
+    slip_rate_smoothing: Float[Array, ""]
+    sphere_mass: Float[Array, " j"]
+    sphere_gap: Float[Array, " j"]
+    sphere_stiffness: Float[Array, " j"]
+    sphere_alpha: Float[Array, " j"]
+    contact_smoothing: Float[Array, ""]
+    gravity: Float[Array, ""]
+
+    @property
+    def num_modes(self):
+        return self.omega.shape[0]
+
+    @property
+    def num_spheres(self):
+        return self.sphere_mass.shape[0]
+
+    def static_penetration(self):
+        """Gravity penetration of each resting sphere, (m g / k)^{2/3}, m."""
+        return (self.sphere_mass * self.gravity / self.sphere_stiffness) ** (2.0 / 3.0)
+
+
+def _rigid_and_bending(x, length, mass, count):
+    """Mass-normalised rigid (2) and bending (count) shapes and slopes at ``x``."""
+    phi, dphi, _ = free_free_shapes(x, length, count)
+    norm = 1.0 / jnp.sqrt(mass)
+    one = jnp.ones_like(x)
+    rot = jnp.sqrt(12.0) / length
+    shapes = jnp.concatenate([jnp.stack([one, rot * (x - 0.5 * length)]), phi]) * norm
+    slopes = jnp.concatenate([jnp.stack([0.0 * one, rot * one]), dphi]) * norm
+    return shapes, slopes
+
+
+def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8, zeta=None,
+                 excitation_x=EXCITATION_X, measurement_x=MEASUREMENT_X, spheres_per_hole: int = 5,
+                 restitution=0.6, contact_modulus=None, pressure_scale=1.0, shear_nodes: int = 24,
+                 slip_rate_smoothing=SLIP_RATE_SMOOTHING, contact_smoothing=CONTACT_SMOOTHING,
+                 gravity=GRAVITY):
+    """Assemble the modal model of ``beam`` with ``bed`` in every hole (``None``: empty).
+
+    **Arguments:** ``num_modes`` elastic modes (static); ``zeta`` their structural damping
+    ratios (default: Table 3's empty drilled beam for modes 1–5, the last value above);
+    ``excitation_x``, ``measurement_x`` positions along the beam (m); ``spheres_per_hole``
+    (static); ``restitution``; ``contact_modulus`` E* (Pa, default Hertz WC–steel);
+    ``pressure_scale`` multiplies the granular pressure (1 = gravity, eq. 7');
+    ``shear_nodes`` Gauss points per hole; smoothing of slip rate (m/s) and contact (m).
+    """
+    length = beam.length
+    check_range(excitation_x, "excitation_x", 0.0, float(length), unit="m")
+    measurement_x = jnp.atleast_1d(jnp.asarray(measurement_x, jnp.float64))
+    check_range(measurement_x, "measurement_x", 0.0, float(length), unit="m")
+    mass = beam.mass_per_length * length
+    omega_el = 2.0 * math.pi * beam.bending_frequencies(num_modes)
+    omega = jnp.concatenate([jnp.zeros(2), omega_el])
+    if zeta is None:
+        base = np.asarray(EMPTY_BEAM_DAMPING)
+        zeta = np.concatenate([base, np.full(max(num_modes - base.size, 0), base[-1])])[:num_modes]
+    zeta = check_range(jnp.broadcast_to(jnp.asarray(zeta, jnp.float64), (num_modes,)), "zeta", 0.0, 1.0,
+                       hi_open=True)
+    zeta = jnp.concatenate([jnp.zeros(2), zeta])
+
+    def shapes(x):
+        return _rigid_and_bending(jnp.asarray(x, jnp.float64), length, mass, num_modes)
+
+    phi_force = shapes(excitation_x)[0]
+    phi_measure = shapes(measurement_x)[0]
+    holes = beam.section.holes
+    if bed is None:
+        empty = jnp.zeros((num_modes + 2, 0))
+        return ModalSystem(omega, zeta, phi_force, phi_measure, empty, empty, jnp.zeros(0), jnp.zeros(0),
+                           jnp.asarray(slip_rate_smoothing), jnp.zeros(0), jnp.zeros(0), jnp.zeros(0),
+                           jnp.zeros(0), jnp.asarray(contact_smoothing), jnp.asarray(gravity))
+    pressure_scale = check_range(pressure_scale, "pressure_scale", 0.0)
+    psi, weight, spacing = [], [], []
+    sph = []
+    for hole in holes:
+        check_bed_in_hole(bed, hole)
+        x, w = fill_quadrature(hole, shear_nodes)
+        psi.append(relative_slope(shapes(x)[1], w))
+        t = pressure_scale * shear_force_per_length(bed, hole, gravity)
+        s = layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
+        weight.append(w * s * t)
+        spacing.append(jnp.full_like(w, s))
+        sph.append(equivalent_spheres(bed, hole, beam.material, spheres_per_hole, restitution, contact_modulus,
+                                      contact_smoothing))
+    positions = jnp.concatenate([sp.positions for sp in sph])
+    per = spheres_per_hole
+
+    def rep(attr):
+        return jnp.concatenate([jnp.full((per,), getattr(sp, attr)) for sp in sph])
+
+    return ModalSystem(
+        omega, zeta, phi_force, phi_measure, shapes(positions)[0], jnp.concatenate(psi, axis=1),
+        jnp.concatenate(weight), jnp.concatenate(spacing), jnp.asarray(slip_rate_smoothing, jnp.float64),
+        rep("mass"), rep("gap"), rep("stiffness"), jax.vmap(damping_coefficient)(rep("restitution")),
+        jnp.asarray(contact_smoothing, jnp.float64), jnp.asarray(gravity, jnp.float64),
+    )
+
+
+def _sphere_forces(sys: ModalSystem, u, v):
+    """Wall forces on the spheres at the bottom and top contacts, and their elastic parts, N."""
+    pen = jnp.concatenate([-u, u - sys.sphere_gap])
+    rate = jnp.concatenate([-v, v])
+    k = jnp.concatenate([sys.sphere_stiffness] * 2)
+    c = jnp.concatenate([sys.sphere_alpha * jnp.sqrt(sys.sphere_mass * sys.sphere_stiffness)] * 2)
+    total, elastic = contact_law(pen, rate, k, c, sys.contact_smoothing)
+    j = sys.num_spheres
+    return total[:j], elastic[:j], total[j:], elastic[j:]
+
+
+LEDGER = ("work", "structural", "shear", "impact", "contact")
+
+
+def _split(sys: ModalSystem, y):
+    """Views of the flat state vector [q, q̇, z, ż, ledger]."""
+    n, j = sys.num_modes, sys.num_spheres
+    return y[:n], y[n:2 * n], y[2 * n:2 * n + j], y[2 * n + j:2 * n + 2 * j], y[2 * n + 2 * j:]
+
+
+def _rhs(t, y, args):
+    sys, force = args
+    q, qd, z, zd, _ = _split(sys, y)
+    f = force(t)
+    # Structural (viscous equivalent of the loss factor at each mode's frequency).
+    damp = 2.0 * sys.zeta * sys.omega * qd
+    acc = -damp - sys.omega**2 * q + sys.phi_force * f
+    # Shear friction between particle layers.
+    gamma_dot = qd @ sys.psi_shear
+    traction = sys.shear_weight * jnp.tanh(sys.layer_spacing * gamma_dot / sys.slip_rate_smoothing)
+    acc = acc - sys.psi_shear @ traction
+    # Equivalent spheres.
+    u = z - q @ sys.phi_spheres
+    v = zd - qd @ sys.phi_spheres
+    fb, eb, ft, et = _sphere_forces(sys, u, v)
+    wall = fb - ft
+    acc = acc - sys.phi_spheres @ (wall - sys.sphere_mass * sys.gravity)
+    zdd = wall / sys.sphere_mass - sys.gravity
+    ledger = jnp.stack([
+        f * (sys.phi_force @ qd),  # work input
+        qd @ damp,  # structural dissipation
+        gamma_dot @ traction,  # shear dissipation
+        (fb - eb) @ (-v) + (ft - et) @ v,  # impact dissipation
+        eb @ (-v) + et @ v,  # elastic contact energy
+    ])
+    return jnp.concatenate([qd, acc, zd, zdd, ledger])
+
+
+class Response(eqx.Module):
+    """Sampled output of ``simulate``: time series at ``ts`` (s), shape (T,) or (m, T).
+
+    ``displacement`` (m), ``velocity`` (m/s), ``acceleration`` (m/s²) at the measurement
+    points; ``force`` (N); ``ledger`` the cumulative energies (J): ``work`` input,
+    ``structural``, ``shear`` and ``impact`` dissipation; ``stored`` the mechanical energy
+    (kinetic + modal strain + contact + gravity, relative to the start); ``num_steps``.
+    """
+
+    ts: Float[Array, " T"]
+    displacement: Float[Array, "m T"]
+    velocity: Float[Array, "m T"]
+    acceleration: Float[Array, "m T"]
+    force: Float[Array, " T"]
+    ledger: dict
+    stored: Float[Array, " T"]
+    num_steps: Array
+
+    def ledger_residual(self):
+        """(work − stored − dissipation) / max|work|: the ledger's closure error over time."""
+        lg = self.ledger
+        dissipated = lg["structural"] + lg["shear"] + lg["impact"]
+        return (lg["work"] - self.stored - dissipated) / jnp.max(jnp.abs(lg["work"]))
+
+
+def initial_state(sys: ModalSystem):
+    """Beam at rest, spheres resting on their gravity-loaded contacts, ledger empty."""
+    n = sys.num_modes
+    return jnp.concatenate([jnp.zeros(2 * n), -sys.static_penetration(), jnp.zeros(sys.num_spheres + len(LEDGER))])
+
+
+def default_max_steps(sys: ModalSystem, duration):
+    """Step budget: 40 steps per period of the fastest modal or contact frequency, +1000."""
+    try:
+        omega = np.asarray(sys.omega)
+    except jax.errors.TracerArrayConversionError:
+        raise ValueError("max_steps cannot be sized from traced inputs: pass max_steps explicitly when "
+                         "simulating under jit, grad or vmap (default_max_steps(system, duration) on concrete "
+                         "inputs gives the default)") from None
+    f_max = omega.max() / (2.0 * math.pi)
+    if sys.sphere_mass.shape[0]:
+        m, k = np.asarray(sys.sphere_mass), np.asarray(sys.sphere_stiffness)
+        k_lin = 1.5 * k * np.sqrt(np.asarray(sys.static_penetration()))
+        f_max = max(f_max, float(np.max(np.sqrt(k_lin / m))) / (2.0 * math.pi))
+    return int(40 * float(duration) * f_max) + 1000
+
+
+def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-7, atol=1e-15, max_steps=None,
+             solver=None, adjoint=None):
+    """Integrate the coupled model from rest for ``duration`` s; sample at ``sample_rate`` Hz.
+
+    **Arguments:** ``sys`` from ``modal_system``; ``force`` a callable t ↦ N (see
+    ``pdjax.excitation``); ``rtol``, ``atol`` of the adaptive step (Tsit5 by default);
+    ``max_steps`` (static; default ``default_max_steps``); ``adjoint`` for gradients
+    (default diffrax's recursive checkpointing). **Returns** a ``Response``. **Raises** a
+    runtime error naming the fix if the step budget is exhausted or the step collapses.
+    """
+    duration = float(duration)
+    check_range(duration, "duration", 0.0, lo_open=True, unit="s")
+    if max_steps is None:
+        max_steps = default_max_steps(sys, duration)
+    n_samples = int(round(duration * sample_rate)) + 1
+    ts = jnp.arange(n_samples) / sample_rate
+    y0 = initial_state(sys)
+
+    def observe(t, y, args):
+        q, qd, z, zd, lg = _split(sys, y)
+        qdd = _split(sys, _rhs(t, y, args))[1]
+        u = z - q @ sys.phi_spheres
+        stored = (0.5 * jnp.sum(qd**2) + 0.5 * jnp.sum(sys.omega**2 * q**2) + 0.5 * jnp.sum(sys.sphere_mass * zd**2)
+                  + jnp.sum(sys.sphere_mass * sys.gravity * (u + sys.static_penetration())) + lg[4])
+        return {"x": q @ sys.phi_measure, "v": qd @ sys.phi_measure, "a": qdd @ sys.phi_measure, "f": args[1](t),
+                "ledger": lg, "stored": stored}
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_rhs), diffrax.Tsit5() if solver is None else solver, 0.0, duration, 0.1 / sample_rate, y0,
+        args=(sys, force), saveat=diffrax.SaveAt(ts=ts, fn=observe),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmin=1e-12 * duration,
+                                                  dtmax=0.25 / sample_rate),
+        max_steps=max_steps, throw=False,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+    )
+    ys = sol.ys
+    ys = eqx.error_if(ys, sol.result == diffrax.RESULTS.max_steps_reached,
+                      f"simulation hit max_steps={max_steps} before the end: pass a larger max_steps, a shorter "
+                      "duration, looser rtol/atol, or a softer contact_modulus")
+    ys = eqx.error_if(ys, sol.result != diffrax.RESULTS.successful,
+                      "simulation failed (step size collapsed or non-finite state): loosen rtol/atol, raise "
+                      "contact_smoothing or slip_rate_smoothing, or check the inputs")
+    ledger = {name: ys["ledger"][:, i] for i, name in enumerate(LEDGER[:4])}
+    return Response(ts, ys["x"].T, ys["v"].T, ys["a"].T, ys["f"], ledger, ys["stored"], sol.stats["num_steps"])
