@@ -49,7 +49,7 @@ class Hole(eqx.Module):
         self.fill_end = check_range(fill_end, "fill_end", 0.0, unit="m")
         check_range(self.fill_end - self.fill_start, "fill extent (fill_end - fill_start)", 0.0,
                     lo_open=True, unit="m")
-        check_range(self.fill_end, "fill_end", 0.0, float(self.length), unit="m")
+        check_range(self.length - self.fill_end, "hole length - fill_end", 0.0, unit="m")
         self.offset = jnp.asarray(offset, jnp.float64)
         self.lateral = jnp.asarray(lateral, jnp.float64)
 
