@@ -90,13 +90,16 @@ def half_power(freqs, frf, f_lo, f_hi):
     return f_n, zeta
 
 
-def ring_down(signal, sample_rate, f_lo, f_hi, start=0.05, stop=0.6):
+def ring_down(signal, sample_rate, f_lo, f_hi, upper=0.5, lower=0.01, window=None):
     """Damping ratio from the free decay of one mode: Hilbert envelope, log-linear fit.
 
-    The signal is band-passed to [f_lo, f_hi] Hz (ideal filter in the frequency domain), its
-    envelope |analytic signal| is taken, and ln(envelope) is fitted by least squares
-    between the fractions ``start`` and ``stop`` of the record (away from filter edge
-    effects). **Returns** ``(f_n, zeta)`` with f_n the mean instantaneous frequency.
+    The signal is band-passed to [f_lo, f_hi] Hz (ideal filter in the frequency domain) and
+    its envelope |analytic signal| taken; ln(envelope) and the unwrapped phase are fitted by
+    least squares over the samples after the envelope's peak where it lies between
+    ``lower`` and ``upper`` times the peak (clear of the filter's start-up and of the noise
+    floor), or over a fixed time ``window`` (t0, t1) in s — fixed windows keep the
+    estimate smooth in the model's parameters, for gradients. **Returns** ``(f_n, zeta)``: σ = −d ln A/dt, ω_d = dφ/dt, ω_n = √(ω_d² + σ²),
+    ζ = σ/ω_n.
     """
     check_range(f_hi - f_lo, "f_hi - f_lo", 0.0, lo_open=True, unit="Hz")
     n = signal.shape[-1]
@@ -105,10 +108,18 @@ def ring_down(signal, sample_rate, f_lo, f_hi, start=0.05, stop=0.6):
     keep = (freqs >= f_lo) & (freqs <= f_hi)
     analytic = jnp.fft.ifft(jnp.where(keep, 2.0 * spectrum, 0.0))
     t = jnp.arange(n) / sample_rate
-    sel = (t >= start * t[-1]) & (t <= stop * t[-1])
-    log_env = jnp.log(jnp.abs(analytic) + 1e-300)
-    phase = jnp.unwrap(jnp.angle(analytic))
+    envelope = jnp.abs(analytic)
+    peak_index = jnp.argmax(envelope)
+    peak = envelope[peak_index]
+    after = jnp.arange(n) > peak_index
+    # The first time the envelope falls below `lower` ends the usable decay.
+    end = jnp.min(jnp.where(after & (envelope < lower * peak), jnp.arange(n), n))
+    sel = after & (jnp.arange(n) < end) & (envelope <= upper * peak)
+    if window is not None:
+        sel = (t >= window[0]) & (t <= window[1])
     w = sel.astype(t.dtype)
+    log_env = jnp.log(envelope + 1e-300)
+    phase = jnp.unwrap(jnp.angle(analytic))
 
     def slope(y):
         tm = jnp.sum(w * t) / jnp.sum(w)

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax._smooth import softplus
+from pdjax._smooth import safe_pow, softplus
 from pdjax._validate import check_range
 from pdjax.material import Material
 from pdjax.packing import Hole, ParticleBed, fill_height, particle_mass
@@ -86,7 +86,7 @@ def contact_law(penetration, rate, stiffness, damping, smoothing=CONTACT_SMOOTHI
     touches); for δ ≫ w, g = 1 − O(w/δ).
     """
     d = softplus(penetration, smoothing)
-    root = jnp.sqrt(jnp.sqrt(d))  # δ̃^{1/4}; δ̃ > 0 always
+    root = safe_pow(d, 0.25)  # δ̃^{1/4}; δ̃ underflows to 0 far from contact
     elastic = stiffness * d * root * root
     total = jnp.maximum(elastic + damping * d / (d + smoothing) * root * rate, 0.0)
     return total, elastic

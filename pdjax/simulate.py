@@ -228,7 +228,11 @@ def initial_state(sys: ModalSystem):
 
 
 def default_max_steps(sys: ModalSystem, duration):
-    """Step budget: 40 steps per period of the fastest modal or contact frequency, +1000."""
+    """Step budget: 100 steps per period of the fastest modal or contact frequency, +1000.
+
+    Tsit5 at rtol 1e-6 takes ~20–40 per period of the highest mode; chattering contacts at
+    full packing take up to twice that, so the budget leaves a margin of 1.5–5.
+    """
     try:
         omega = np.asarray(sys.omega)
     except jax.errors.TracerArrayConversionError:
@@ -240,24 +244,25 @@ def default_max_steps(sys: ModalSystem, duration):
         m, k = np.asarray(sys.sphere_mass), np.asarray(sys.sphere_stiffness)
         k_lin = 1.5 * k * np.sqrt(np.asarray(sys.static_penetration()))
         f_max = max(f_max, float(np.max(np.sqrt(k_lin / m))) / (2.0 * math.pi))
-    return int(40 * float(duration) * f_max) + 1000
+    return int(100 * float(duration) * f_max) + 1000
 
 
-def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-7, atol=1e-15, max_steps=None,
-             solver=None, adjoint=None):
+def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, atol=1e-15, max_steps=None,
+             solver=None, adjoint=None, progress=False):
     """Integrate the coupled model from rest for ``duration`` s; sample at ``sample_rate`` Hz.
 
     **Arguments:** ``sys`` from ``modal_system``; ``force`` a callable t ↦ N (see
     ``pdjax.excitation``); ``rtol``, ``atol`` of the adaptive step (Tsit5 by default);
     ``max_steps`` (static; default ``default_max_steps``); ``adjoint`` for gradients
-    (default diffrax's recursive checkpointing). **Returns** a ``Response``. **Raises** a
+    (default diffrax's recursive checkpointing); ``progress`` prints a text progress meter.
+    **Returns** a ``Response``. **Raises** a
     runtime error naming the fix if the step budget is exhausted or the step collapses.
     """
     duration = float(duration)
     check_range(duration, "duration", 0.0, lo_open=True, unit="s")
     if max_steps is None:
         max_steps = default_max_steps(sys, duration)
-    n_samples = int(round(duration * sample_rate)) + 1
+    n_samples = int(math.floor(duration * sample_rate * (1 + 1e-12))) + 1
     ts = jnp.arange(n_samples) / sample_rate
     y0 = initial_state(sys)
 
@@ -277,6 +282,7 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-7, 
                                                   dtmax=0.25 / sample_rate),
         max_steps=max_steps, throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+        progress_meter=diffrax.TextProgressMeter() if progress else diffrax.NoProgressMeter(),
     )
     ys = sol.ys
     ys = eqx.error_if(ys, sol.result == diffrax.RESULTS.max_steps_reached,

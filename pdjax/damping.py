@@ -1,0 +1,61 @@
+"""Modal damping of a particle-filled beam, measured on the simulation as the paper measured
+the specimen: band-limited random force, H1 accelerance at a measurement point, half-power
+bandwidth of each resonance (Section 7.1).
+"""
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from pdjax.excitation import BandLimitedRandom
+from pdjax.frf import half_power, welch_h1
+from pdjax.simulate import ModalSystem, default_max_steps, simulate
+
+
+def mode_bands(frequencies_hz):
+    """Search bands around each resonance: from the midpoints to the neighbouring modes."""
+    f = np.asarray(frequencies_hz, dtype=float)
+    edges = np.concatenate([[0.5 * f[0]], 0.5 * (f[1:] + f[:-1]), [f[-1] + 0.5 * (f[-1] - f[-2])]])
+    return edges[:-1], edges[1:]
+
+
+class DampingEstimate(eqx.Module):
+    """Result of ``frf_damping``: per elastic mode ``frequency_hz`` and ``zeta``, plus the
+    FRF (``freqs`` Hz, ``frf`` accelerance (m/s²)/N, ``coherence``) and the ``response``."""
+
+    frequency_hz: jnp.ndarray
+    zeta: jnp.ndarray
+    freqs: jnp.ndarray
+    frf: jnp.ndarray
+    coherence: jnp.ndarray
+    response: object
+
+
+def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resolution_hz=0.5, averages=3,
+                transient=0.25, measurement=0, seed=0, sample_rate=16384.0, rtol=1e-6, max_steps=None,
+                progress=False):
+    """Simulate the paper's test and extract each mode's damping from the H1 accelerance.
+
+    **Arguments:** ``modes`` elastic modes to report; ``force_rms`` N and ``band_hz`` of the
+    random force (paper: 10 N, 6.4 kHz); ``resolution_hz`` line spacing (Hann segments of
+    1/resolution s, 50 % overlap, ``averages`` of them); ``transient`` s discarded first;
+    ``measurement`` index of the measurement point; ``seed`` of the force.
+    **Returns** a ``DampingEstimate``.
+    """
+    segment_s = 1.0 / resolution_hz
+    record = segment_s * (averages + 1) / 2.0
+    duration = transient + record
+    force = BandLimitedRandom(force_rms, band_hz, duration=duration + 1.0 / sample_rate, seed=seed)
+    if max_steps is None:
+        max_steps = default_max_steps(sys, duration)
+    response = simulate(sys, force, duration, sample_rate, rtol=rtol, max_steps=max_steps, progress=progress)
+    start = int(round(transient * sample_rate))
+    seg = int(round(segment_s * sample_rate))
+    freqs, h, coh = welch_h1(response.acceleration[measurement, start:], response.force[start:], sample_rate, seg)
+    f_guess = np.asarray(sys.omega)[2:2 + modes] / (2.0 * math.pi)
+    lo, hi = mode_bands(f_guess)
+    results = [half_power(freqs, h, a, b) for a, b in zip(lo, hi)]
+    return DampingEstimate(jnp.stack([r[0] for r in results]), jnp.stack([r[1] for r in results]), freqs, h, coh,
+                           response)
