@@ -46,13 +46,198 @@ def _audit(args):
           "absorbers (docs/MODEL.md, 'Magnitude audit').")
 
 
+def _bed(args):
+    from pdjax.material import PARTICLE_MATERIALS
+    from pdjax.packing import ParticleBed
+
+    if args.material not in PARTICLE_MATERIALS:
+        raise ValueError(f"material = {args.material!r} is not one of {sorted(PARTICLE_MATERIALS)}")
+    return ParticleBed(PARTICLE_MATERIALS[args.material], args.diameter_mm * 1e-3, args.packing)
+
+
+def _beam_system(args, bed):
+    from pdjax.beam import paper_beam
+    from pdjax.simulate import modal_system
+
+    if args.structure != "beam":
+        raise ValueError(f"structure = {args.structure!r}: only 'beam' is available so far")
+    return modal_system(paper_beam(), bed, num_modes=args.num_modes)
+
+
+def _particle_mass(bed):
+    from pdjax.beam import paper_beam
+    from pdjax.packing import particle_mass
+
+    return 0.0 if bed is None else float(sum(particle_mass(bed, h) for h in paper_beam().section.holes))
+
+
+def _damping(args):
+    import numpy as np
+
+    from pdjax.damping import frf_damping
+
+    bed = _bed(args)
+    system = _beam_system(args, bed)
+    if not args.json:
+        print(f"simulating the paper's beam, {args.diameter_mm} mm {args.material}, packing {args.packing}: "
+              f"{args.method} excitation, {args.averages} averages at {args.resolution_hz} Hz ...", file=sys.stderr)
+    est = frf_damping(system, modes=5, resolution_hz=args.resolution_hz, averages=args.averages, method=args.method,
+                      seed=args.seed)
+    f, z = np.asarray(est.frequency_hz), np.asarray(est.zeta)
+    if not np.all(np.isfinite(z)):
+        bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
+        raise RuntimeError(f"no half-power crossing found for modes {bad}: refine --resolution-hz")
+    out = {
+        "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
+        "particle_mass_kg": _particle_mass(bed),
+        "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k])} for k in range(len(z))],
+        "route": f"frf-{args.method}", "material": args.material,
+    }
+    if args.json:
+        print(json.dumps(out))
+        return
+    print(f"particle mass {out['particle_mass_kg'] * 1e3:.1f} g")
+    print(f"{'mode':>4} {'f (Hz)':>9} {'zeta':>9}")
+    for m in out["modes"]:
+        print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {m['zeta']:9.5f}")
+
+
+def _simulate(args):
+    import os
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from pdjax import excitation, io
+    from pdjax.frf import welch_h1
+    from pdjax.simulate import default_max_steps, simulate
+
+    from pdjax._validate import check_range
+
+    check_range(args.duration, "duration", 0.0, lo_open=True, unit="s")
+    bed = None if args.empty else _bed(args)
+    system = _beam_system(args, bed)
+    kind = args.excitation
+    if kind == "random":
+        force = excitation.BandLimitedRandom(args.amplitude, args.band_hz, duration=args.duration + 1e-3,
+                                             seed=args.seed)
+    elif kind == "harmonic":
+        force = excitation.Harmonic(args.amplitude, args.frequency_hz)
+    elif kind == "sweep":
+        force = excitation.SweptSine(args.amplitude, args.frequency_hz, args.f1_hz, args.duration)
+    else:
+        force = excitation.Impulse(args.amplitude)
+    fs = args.sample_rate
+    print(f"simulating {args.duration} s of the paper's beam ({'empty' if bed is None else 'filled'}), "
+          f"{kind} excitation ...", file=sys.stderr)
+    r = simulate(system, force, args.duration, fs, max_steps=default_max_steps(system, args.duration),
+                 progress=not args.quiet)
+    columns = [r.ts, r.force]
+    header = ["t_s", "force_N"]
+    for i in range(r.displacement.shape[0]):
+        header += [f"disp{i + 1}_m", f"vel{i + 1}_m_s", f"acc{i + 1}_m_s2"]
+        columns += [r.displacement[i], r.velocity[i], r.acceleration[i]]
+    os.makedirs(args.out, exist_ok=True)
+    io.write_csv(os.path.join(args.out, "timeseries.csv"), header, columns)
+    if kind == "impulse":  # one transient record, rectangular window (a hammer test)
+        freqs, h, coh = welch_h1(r.acceleration, r.force, fs, len(r.ts), overlap=0.0, window="boxcar")
+    else:
+        freqs, h, coh = welch_h1(r.acceleration, r.force, fs, int(min(len(r.ts), round(fs / args.resolution_hz))))
+    io.write_csv(os.path.join(args.out, "frf.csv"),
+                 ["frequency_hz"] + [f"{p}{i + 1}" for i in range(h.shape[0]) for p in ("re_H", "im_H", "coh")],
+                 [freqs] + [c for i in range(h.shape[0]) for c in (h[i].real, h[i].imag, coh[i])])
+    config = {"structure": args.structure, "empty": args.empty, "diameter_mm": args.diameter_mm,
+              "packing": args.packing, "material": args.material, "excitation": kind, "amplitude": args.amplitude,
+              "duration_s": args.duration, "sample_rate_hz": fs, "seed": args.seed, "num_modes": args.num_modes}
+    ledger = {k: float(v[-1]) for k, v in r.ledger.items()}
+    io.write_json(os.path.join(args.out, "ledger.json"),
+                  {**io.provenance(config), "energy_J": ledger, "stored_J": float(r.stored[-1]),
+                   "max_ledger_residual": float(np.max(np.abs(r.ledger_residual()))),
+                   "num_steps": int(r.num_steps)})
+    fig, ax = plt.subplots(figsize=(8, 4))
+    band = freqs > 50
+    for i in range(h.shape[0]):
+        ax.semilogy(freqs[band], np.abs(h[i][band]), lw=0.8, label=f"point #{i + 1}")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|accelerance| (m/s²/N)")
+    ax.set_title(f"H1 accelerance, {kind} excitation")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    io.save_figure(fig, os.path.join(args.out, "frf.png"))
+    print(f"wrote timeseries.csv, frf.csv, ledger.json, frf.png to {args.out}")
+    print("energy (J): " + ", ".join(f"{k} {v:.4e}" for k, v in ledger.items()))
+
+
+def _modes(args):
+    import numpy as np
+
+    from pdjax.beam import paper_beam
+
+    if args.structure != "beam":
+        raise ValueError(f"structure = {args.structure!r}: only 'beam' is available so far")
+    if args.count < 1:
+        raise ValueError(f"count = {args.count} is outside the allowed range [1, 20]")
+    f = np.asarray(paper_beam().bending_frequencies(args.count))
+    out = {"structure": args.structure, "frequencies_hz": [float(x) for x in f]}
+    print(json.dumps(out) if args.json else "\n".join(f"{k + 1:>3} {x:10.2f} Hz" for k, x in enumerate(f)))
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _model_args(p):
+    p.add_argument("--structure", default="beam", help="beam (the paper's test beam)")
+    p.add_argument("--diameter-mm", type=float, default=0.5, help="particle diameter, mm (default 0.5)")
+    p.add_argument("--packing", type=float, default=1.0, help="volumetric packing ratio Θ in (0, 1] (default 1)")
+    p.add_argument("--material", default="tungsten_carbide",
+                   help="tungsten_carbide (default), stainless_steel or aluminium")
+    p.add_argument("--num-modes", type=int, default=6, help="elastic modes in the model (default 6)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random excitation (default 0)")
+
+
 def build_parser():
-    parser = argparse.ArgumentParser(prog="pdjax", description="Differentiable particle-damping models.")
+    parser = _Parser(prog="pdjax", description="Differentiable particle-damping models.")
     parser.add_argument("--version", action="version", version="pdjax 0.1.0")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     p = sub.add_parser("audit", help="magnitude audit of each damping mechanism on the paper's beam")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=_audit)
+
+    p = sub.add_parser("damping", help="modal damping ratios of the paper's beam (simulated H1 + half-power)")
+    _model_args(p)
+    p.add_argument("--resolution-hz", type=float, default=1.0, help="FRF line spacing, Hz (default 1)")
+    p.add_argument("--averages", type=int, default=2, help="FRF averages (default 2)")
+    p.add_argument("--method", choices=("periodic", "random"), default="periodic",
+                   help="periodic random multisine (default, leakage-free) or continuous random with Hann windows")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_damping)
+
+    p = sub.add_parser("simulate", help="time series, FRF and energy ledger of one run, with a plot")
+    _model_args(p)
+    p.add_argument("--empty", action="store_true", help="no particles (the empty drilled beam)")
+    p.add_argument("--excitation", choices=("random", "harmonic", "sweep", "impulse"), default="random")
+    p.add_argument("--amplitude", type=float, default=10.0, help="force: RMS (random) or peak, N (default 10)")
+    p.add_argument("--frequency-hz", type=float, default=1000.0, help="harmonic frequency / sweep start, Hz")
+    p.add_argument("--f1-hz", type=float, default=6400.0, help="sweep end frequency, Hz")
+    p.add_argument("--band-hz", type=float, default=6400.0, help="random excitation band, Hz (default 6400)")
+    p.add_argument("--duration", type=float, default=0.5, help="simulated time, s (default 0.5)")
+    p.add_argument("--sample-rate", type=float, default=16384.0, help="output sample rate, Hz")
+    p.add_argument("--resolution-hz", type=float, default=4.0, help="FRF line spacing, Hz (default 4)")
+    p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
+    p.add_argument("--quiet", action="store_true", help="no progress meter")
+    p.set_defaults(func=_simulate)
+
+    p = sub.add_parser("modes", help="natural frequencies of the drilled structure with empty holes")
+    p.add_argument("--structure", default="beam")
+    p.add_argument("--count", type=int, default=5, help="number of elastic modes (default 5)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_modes)
     return parser
 
 
@@ -65,10 +250,20 @@ def main(argv=None):
     try:
         args.func(args)
     except Exception as exc:  # one line, no traceback
-        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        text = str(exc).strip()
+        message = _first_meaningful_line(text) if text else type(exc).__name__
         print(f"pdjax {args.command}: error: {message}", file=sys.stderr)
         return 2
     return 0
+
+
+def _first_meaningful_line(text):
+    """The line of an error that says what is wrong (equinox wraps its message in stack text)."""
+    for line in text.splitlines():
+        line = line.strip()
+        if line.startswith("equinox.EquinoxRuntimeError:"):
+            return line.split(":", 1)[1].strip()
+    return text.splitlines()[0]
 
 
 if __name__ == "__main__":

@@ -33,27 +33,35 @@ class DampingEstimate(eqx.Module):
     response: object
 
 
-def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resolution_hz=0.5, averages=3,
-                transient=0.25, measurement=0, seed=0, sample_rate=16384.0, rtol=1e-6, max_steps=None,
-                progress=False):
+def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resolution_hz=1.0, averages=2,
+                transient=0.3, method="periodic", measurement=0, seed=0, sample_rate=16384.0, rtol=1e-6,
+                max_steps=None, progress=False):
     """Simulate the paper's test and extract each mode's damping from the H1 accelerance.
 
     **Arguments:** ``modes`` elastic modes to report; ``force_rms`` N and ``band_hz`` of the
-    random force (paper: 10 N, 6.4 kHz); ``resolution_hz`` line spacing (Hann segments of
-    1/resolution s, 50 % overlap, ``averages`` of them); ``transient`` s discarded first;
+    random force (paper: 10 N, 6.4 kHz); ``resolution_hz`` line spacing; ``averages``
+    segments; ``transient`` s discarded first; ``method`` "periodic" (random-phase
+    multisine of period 1/resolution, whole periods, no window: no leakage, the default) or
+    "random" (the experiment's continuous random force, Hann windows, 50 % overlap);
     ``measurement`` index of the measurement point; ``seed`` of the force.
     **Returns** a ``DampingEstimate``.
     """
+    if method not in ("periodic", "random"):
+        raise ValueError(f"method = {method!r} is not one of 'periodic', 'random'")
     segment_s = 1.0 / resolution_hz
-    record = segment_s * (averages + 1) / 2.0
+    periodic = method == "periodic"
+    record = segment_s * (averages if periodic else (averages + 1) / 2.0)
     duration = transient + record
-    force = BandLimitedRandom(force_rms, band_hz, duration=duration + 1.0 / sample_rate, seed=seed)
+    force = BandLimitedRandom(force_rms, band_hz, duration=segment_s if periodic else duration + 0.01, seed=seed)
     if max_steps is None:
         max_steps = default_max_steps(sys, duration)
     response = simulate(sys, force, duration, sample_rate, rtol=rtol, max_steps=max_steps, progress=progress)
     start = int(round(transient * sample_rate))
     seg = int(round(segment_s * sample_rate))
-    freqs, h, coh = welch_h1(response.acceleration[measurement, start:], response.force[start:], sample_rate, seg)
+    stop = start + (averages * seg if periodic else response.ts.shape[0])
+    freqs, h, coh = welch_h1(response.acceleration[measurement, start:stop], response.force[start:stop],
+                             sample_rate, seg, overlap=0.0 if periodic else 0.5,
+                             window="boxcar" if periodic else "hann")
     f_guess = np.asarray(sys.omega)[2:2 + modes] / (2.0 * math.pi)
     lo, hi = mode_bands(f_guess)
     results = [half_power(freqs, h, a, b) for a, b in zip(lo, hi)]

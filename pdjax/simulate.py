@@ -168,6 +168,21 @@ def _split(sys: ModalSystem, y):
     return y[:n], y[n:2 * n], y[2 * n:2 * n + j], y[2 * n + j:2 * n + 2 * j], y[2 * n + 2 * j:]
 
 
+def _particle_forces(sys: ModalSystem, y):
+    """The particles' generalised forces on the modes, the wall forces on the spheres, and
+    the ledger's particle terms (shear and impact dissipation, elastic contact power)."""
+    q, qd, z, zd, _ = _split(sys, y)
+    gamma_dot = qd @ sys.psi_shear
+    traction = sys.shear_weight * jnp.tanh(sys.layer_spacing * gamma_dot / sys.slip_rate_smoothing)
+    u = z - q @ sys.phi_spheres
+    v = zd - qd @ sys.phi_spheres
+    fb, eb, ft, et = _sphere_forces(sys, u, v)
+    wall = fb - ft
+    modal = -(sys.psi_shear @ traction) - sys.phi_spheres @ (wall - sys.sphere_mass * sys.gravity)
+    terms = (gamma_dot @ traction, (fb - eb) @ (-v) + (ft - et) @ v, eb @ (-v) + et @ v)
+    return modal, wall, terms
+
+
 def _rhs(t, y, args):
     sys, force = args
     q, qd, z, zd, _ = _split(sys, y)
@@ -175,24 +190,11 @@ def _rhs(t, y, args):
     # Structural (viscous equivalent of the loss factor at each mode's frequency).
     damp = 2.0 * sys.zeta * sys.omega * qd
     acc = -damp - sys.omega**2 * q + sys.phi_force * f
-    # Shear friction between particle layers.
-    gamma_dot = qd @ sys.psi_shear
-    traction = sys.shear_weight * jnp.tanh(sys.layer_spacing * gamma_dot / sys.slip_rate_smoothing)
-    acc = acc - sys.psi_shear @ traction
-    # Equivalent spheres.
-    u = z - q @ sys.phi_spheres
-    v = zd - qd @ sys.phi_spheres
-    fb, eb, ft, et = _sphere_forces(sys, u, v)
-    wall = fb - ft
-    acc = acc - sys.phi_spheres @ (wall - sys.sphere_mass * sys.gravity)
+    # Shear friction between particle layers and the equivalent spheres' wall forces.
+    modal, wall, (shear, impact, contact) = _particle_forces(sys, y)
+    acc = acc + modal
     zdd = wall / sys.sphere_mass - sys.gravity
-    ledger = jnp.stack([
-        f * (sys.phi_force @ qd),  # work input
-        qd @ damp,  # structural dissipation
-        gamma_dot @ traction,  # shear dissipation
-        (fb - eb) @ (-v) + (ft - et) @ v,  # impact dissipation
-        eb @ (-v) + et @ v,  # elastic contact energy
-    ])
+    ledger = jnp.stack([f * (sys.phi_force @ qd), qd @ damp, shear, impact, contact])
     return jnp.concatenate([qd, acc, zd, zdd, ledger])
 
 
@@ -202,7 +204,8 @@ class Response(eqx.Module):
     ``displacement`` (m), ``velocity`` (m/s), ``acceleration`` (m/s²) at the measurement
     points; ``force`` (N); ``ledger`` the cumulative energies (J): ``work`` input,
     ``structural``, ``shear`` and ``impact`` dissipation; ``stored`` the mechanical energy
-    (kinetic + modal strain + contact + gravity, relative to the start); ``num_steps``.
+    (kinetic + modal strain + contact + gravity, relative to the start); ``power`` the
+    instantaneous rates of the ledger's terms at each sample (W); ``num_steps``.
     """
 
     ts: Float[Array, " T"]
@@ -211,6 +214,7 @@ class Response(eqx.Module):
     acceleration: Float[Array, "m T"]
     force: Float[Array, " T"]
     ledger: dict
+    power: dict
     stored: Float[Array, " T"]
     num_steps: Array
 
@@ -268,12 +272,13 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
 
     def observe(t, y, args):
         q, qd, z, zd, lg = _split(sys, y)
-        qdd = _split(sys, _rhs(t, y, args))[1]
+        dy = _rhs(t, y, args)
+        qdd, power = _split(sys, dy)[1], _split(sys, dy)[4]
         u = z - q @ sys.phi_spheres
         stored = (0.5 * jnp.sum(qd**2) + 0.5 * jnp.sum(sys.omega**2 * q**2) + 0.5 * jnp.sum(sys.sphere_mass * zd**2)
                   + jnp.sum(sys.sphere_mass * sys.gravity * (u + sys.static_penetration())) + lg[4])
         return {"x": q @ sys.phi_measure, "v": qd @ sys.phi_measure, "a": qdd @ sys.phi_measure, "f": args[1](t),
-                "ledger": lg, "stored": stored}
+                "ledger": lg, "power": power, "stored": stored}
 
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_rhs), diffrax.Tsit5() if solver is None else solver, 0.0, duration, 0.1 / sample_rate, y0,
@@ -292,4 +297,6 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
                       "simulation failed (step size collapsed or non-finite state): loosen rtol/atol, raise "
                       "contact_smoothing or slip_rate_smoothing, or check the inputs")
     ledger = {name: ys["ledger"][:, i] for i, name in enumerate(LEDGER[:4])}
-    return Response(ts, ys["x"].T, ys["v"].T, ys["a"].T, ys["f"], ledger, ys["stored"], sol.stats["num_steps"])
+    power = {name: ys["power"][:, i] for i, name in enumerate(LEDGER[:4])}
+    return Response(ts, ys["x"].T, ys["v"].T, ys["a"].T, ys["f"], ledger, power, ys["stored"],
+                    sol.stats["num_steps"])

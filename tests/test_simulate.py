@@ -81,8 +81,9 @@ def test_energy_ledger_closes_and_dissipation_is_nonnegative(filled, packing):
     assert np.max(np.abs(residual)) < 5e-3
     work = float(r.ledger["work"][-1])
     for name in ("structural", "shear", "impact"):
-        steps = np.diff(np.asarray(r.ledger[name]))
-        assert np.all(steps >= -1e-12 * work), f"{name} dissipation decreased"
+        assert np.all(np.asarray(r.power[name]) >= 0.0), f"{name} dissipation rate negative"
+        steps = np.diff(np.asarray(r.ledger[name]))  # cumulative: monotone up to integration error
+        assert np.all(steps >= -1e-6 * work), f"{name} dissipation decreased"
         assert float(r.ledger[name][-1]) > 0.0, f"{name} dissipated nothing"
 
 

@@ -1,0 +1,88 @@
+"""The ``pdjax`` command line: JSON contracts, files written, one-line errors."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from pdjax.beam import paper_beam
+from pdjax.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_help_lists_subcommands(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    for name in ("audit", "damping", "simulate", "modes"):
+        assert name in out
+
+
+def test_modes_json_contract(capsys):
+    code, out, _ = run(capsys, "modes", "--structure", "beam", "--count", "5", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["structure"] == "beam" and len(data["frequencies_hz"]) == 5
+    # Empty drilled beam, calibrated modulus: independent check from the closed-form
+    # Euler-Bernoulli value f = (βL)² √(EI/ρA) / (2π L²) with βL = 4.7300.
+    beam = paper_beam()
+    f1 = 4.730040745**2 * math.sqrt(float(beam.bending_stiffness) / float(beam.mass_per_length)) / (
+        2 * math.pi * 0.5**2)
+    assert abs(data["frequencies_hz"][0] / f1 - 1) < 1e-6
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["damping", "--packing", "1.5", "--json"], "packing ratio Theta = 1.5"),
+    (["damping", "--diameter-mm", "3", "--json"], "particle diameter = 0.003 m"),
+    (["damping", "--material", "lead", "--json"], "material = 'lead'"),
+    (["damping", "--structure", "plate", "--json"], "structure = 'plate'"),
+    (["modes", "--count", "0"], "count = 0"),
+    (["simulate", "--duration", "-1", "--out", "/tmp/pdjax-never"], "duration = -1 s"),
+])
+def test_bad_input_is_one_line_and_nonzero(capsys, argv, needle):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in err, err
+
+
+def test_argparse_errors_are_one_line():
+    proc = subprocess.run([sys.executable, "-m", "pdjax.cli", "damping", "--packing", "x"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "invalid float value" in proc.stderr
+
+
+def test_simulate_writes_files(capsys, tmp_path):
+    out = tmp_path / "run"
+    code, stdout, _ = run(capsys, "simulate", "--empty", "--excitation", "impulse", "--amplitude", "50",
+                          "--duration", "0.05", "--num-modes", "3", "--quiet", "--out", str(out))
+    assert code == 0
+    for name in ("timeseries.csv", "frf.csv", "ledger.json", "frf.png"):
+        assert (out / name).stat().st_size > 0
+    ledger = json.loads((out / "ledger.json").read_text())
+    assert ledger["config"]["excitation"] == "impulse" and len(ledger["config_hash"]) == 16
+    assert abs(ledger["max_ledger_residual"]) < 5e-3
+    assert not list(out.glob(".tmp-*")), "temporary files left behind"
+
+
+@pytest.mark.slow
+def test_damping_json_contract(capsys):
+    code, out, _ = run(capsys, "damping", "--structure", "beam", "--diameter-mm", "0.5", "--packing", "0.9",
+                       "--num-modes", "5", "--resolution-hz", "2", "--averages", "1", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert {"structure", "diameter_mm", "packing", "particle_mass_kg", "modes"} <= set(data)
+    assert data["diameter_mm"] == 0.5 and data["packing"] == 0.9
+    assert abs(data["particle_mass_kg"] - 0.9 * 0.4321) < 1e-3
+    assert [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
+    for m in data["modes"]:
+        assert set(m) == {"mode", "frequency_hz", "zeta"} and 0.0 < m["zeta"] < 1.0
