@@ -129,7 +129,7 @@ def _simulate(args):
     elif kind == "sweep":
         force = excitation.SweptSine(args.amplitude, args.frequency_hz, args.f1_hz, args.duration)
     else:
-        force = excitation.Impulse(args.amplitude)
+        force = excitation.Impulse(args.amplitude, width=4.0 / args.sample_rate)  # resolved by the samples
     fs = args.sample_rate
     print(f"simulating {args.duration} s of the paper's beam ({'empty' if bed is None else 'filled'}), "
           f"{kind} excitation ...", file=sys.stderr)

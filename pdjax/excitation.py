@@ -50,7 +50,10 @@ class SweptSine(eqx.Module):
 
 
 class Impulse(eqx.Module):
-    """Half-sine pulse of peak ``amplitude`` N and ``width`` s starting at t = 0 (a hammer)."""
+    """Half-sine pulse of peak ``amplitude`` N and ``width`` s starting at t = 0 (a hammer).
+
+    For an FRF from sampled data the pulse must span several samples (width ≥ 4/fs).
+    """
 
     amplitude: Float[Array, ""]
     width: Float[Array, ""]
