@@ -283,7 +283,7 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_rhs), diffrax.Tsit5() if solver is None else solver, 0.0, duration, 0.1 / sample_rate, y0,
         args=(sys, force), saveat=diffrax.SaveAt(ts=ts, fn=observe),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmin=1e-12 * duration,
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmin=1e-12 * duration, force_dtmin=False,
                                                   dtmax=0.25 / sample_rate),
         max_steps=max_steps, throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
