@@ -132,3 +132,22 @@ def test_grad_of_damping_ratio_through_simulation(beam):
         fd = (zeta(*args_p) - zeta(*args_m)) / (2 * h)
         assert np.isfinite(g[i])
         assert abs(g[i] - fd) <= 1e-3 * abs(fd), (i, g[i], fd)
+
+
+def test_step_collapse_raises_with_advice(empty):
+    with pytest.raises(Exception, match="step size collapsed"):
+        simulate(empty, Harmonic(10.0, 500.0), 0.01, FS, rtol=1e-30, atol=1e-40, max_steps=100_000)
+
+
+def test_stiff_solver_agrees_with_explicit(beam):
+    """The implicit Kvaerno5 (for stiffer contacts) gives the same ledger as Tsit5."""
+    import diffrax
+
+    sys = modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=3, spheres_per_hole=2,
+                       shear_nodes=8)
+    force = BandLimitedRandom(10.0, 6400.0, duration=0.01)
+    runs = [simulate(sys, force, 0.004, FS, rtol=1e-7, max_steps=100_000, solver=s)
+            for s in (None, diffrax.Kvaerno5())]
+    for name in ("work", "structural", "shear", "impact"):
+        a, b = (float(r.ledger[name][-1]) for r in runs)
+        assert abs(a / b - 1) < 1e-4, (name, a, b)
