@@ -12,14 +12,16 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from pdjax import paper
 from pdjax._validate import check_range
 from pdjax.material import STEEL, Material
 from pdjax.packing import Hole
 
+_DATA = paper.load()
 #: The paper's measured natural frequencies of the solid (undrilled) beam, Hz (Section 7.2).
-SOLID_BEAM_FREQUENCIES_HZ = (331.6, 914.1, 1792.0, 2962.3, 4425.2, 6180.7)
+SOLID_BEAM_FREQUENCIES_HZ = tuple(_DATA["solid_beam_frequencies_hz"]["values"])
 #: Damping ratios of the empty drilled beam, modes 1–5 (Table 3, first row).
-EMPTY_BEAM_DAMPING = (0.00298, 0.00250, 0.000571, 0.00112, 0.00113)
+EMPTY_BEAM_DAMPING = tuple(_DATA["table3_damping"]["without_particles"])
 
 
 def _free_free_roots(count):

@@ -4,15 +4,10 @@ import argparse
 import json
 import sys
 
-PAPER_TABLE4_100 = {  # Table 4, experiment, Θ = 100 %, modes 1–5 (visible rows only)
-    0.1: (0.00553, 0.00151, 0.00355, 0.00358, 0.0448),
-    0.5: (0.0128, 0.00402, 0.0649, 0.0354, 0.101),
-}
-
-
 def _audit(args):
     import numpy as np
 
+    from pdjax import paper
     from pdjax.audit import audit
     from pdjax.beam import paper_beam
     from pdjax.material import TUNGSTEN_CARBIDE
@@ -20,7 +15,8 @@ def _audit(args):
 
     beam = paper_beam()
     rows = []
-    for d_mm, zeta_exp in PAPER_TABLE4_100.items():
+    full = {d: z for (d, packing), z in paper.table4("experiment").items() if packing == 1.0}
+    for d_mm, zeta_exp in sorted(full.items()):
         bed = ParticleBed(TUNGSTEN_CARBIDE, d_mm * 1e-3, 1.0)
         for label, modulus in (("solid WC-steel E*", None), ("bed E* = 1 GPa", 1e9)):
             r = {k: np.asarray(v) for k, v in audit(beam, bed, zeta_exp, contact_modulus=modulus).items()}

@@ -134,10 +134,18 @@ class EquivalentSpheres(eqx.Module):
         ``relative_position`` u = sphere height minus the wall's (m), 0 when resting on the
         bottom without load; contacts: bottom at u < 0, top at u > gap.
         """
-        u, v = relative_position, relative_velocity
-        bottom = contact_force(-u, -v, self.stiffness, self.mass, self.restitution, self.smoothing)
-        top = contact_force(u - self.gap, v, self.stiffness, self.mass, self.restitution, self.smoothing)
+        c = damping_coefficient(self.restitution) * jnp.sqrt(self.mass * self.stiffness)
+        bottom, _, top, _ = wall_contacts(relative_position, relative_velocity, self.gap, self.stiffness, c,
+                                          self.smoothing)
         return bottom - top
+
+
+def wall_contacts(u, v, gap, stiffness, damping, smoothing):
+    """Bottom and top contact forces (total and elastic parts, N) for spheres at height u
+    (m) above the resting position, moving at v (m/s), in a hole with vertical ``gap``."""
+    total_b, elastic_b = contact_law(-u, -v, stiffness, damping, smoothing)
+    total_t, elastic_t = contact_law(u - gap, v, stiffness, damping, smoothing)
+    return total_b, elastic_b, total_t, elastic_t
 
 
 def equivalent_spheres(bed: ParticleBed, hole: Hole, wall: Material, count: int = 5, restitution=0.6,

@@ -26,10 +26,10 @@ from jaxtyping import Array, Float
 
 from pdjax._validate import check_range
 from pdjax.beam import EMPTY_BEAM_DAMPING, Beam, free_free_shapes
-from pdjax.impact import CONTACT_SMOOTHING, contact_law, damping_coefficient, equivalent_spheres
+from pdjax.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, wall_contacts
 from pdjax.packing import ParticleBed, check_bed_in_hole, layer_spacing
 from pdjax.pressure import GRAVITY
-from pdjax.shear import fill_quadrature, relative_slope, shear_force_per_length
+from pdjax.shear import fill_quadrature, relative_slope, shear_force_per_length, shear_traction
 
 #: Default points of the paper's beam (Fig. 14 is missing; docs/MODEL.md): excitation
 #: 10 mm from one end, measurement points #1–#3, all chosen off the nodes of modes 1–5.
@@ -150,13 +150,8 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
 
 def _sphere_forces(sys: ModalSystem, u, v):
     """Wall forces on the spheres at the bottom and top contacts, and their elastic parts, N."""
-    pen = jnp.concatenate([-u, u - sys.sphere_gap])
-    rate = jnp.concatenate([-v, v])
-    k = jnp.concatenate([sys.sphere_stiffness] * 2)
-    c = jnp.concatenate([sys.sphere_alpha * jnp.sqrt(sys.sphere_mass * sys.sphere_stiffness)] * 2)
-    total, elastic = contact_law(pen, rate, k, c, sys.contact_smoothing)
-    j = sys.num_spheres
-    return total[:j], elastic[:j], total[j:], elastic[j:]
+    damping = sys.sphere_alpha * jnp.sqrt(sys.sphere_mass * sys.sphere_stiffness)
+    return wall_contacts(u, v, sys.sphere_gap, sys.sphere_stiffness, damping, sys.contact_smoothing)
 
 
 LEDGER = ("work", "structural", "shear", "impact", "contact")
@@ -173,7 +168,7 @@ def _particle_forces(sys: ModalSystem, y):
     the ledger's particle terms (shear and impact dissipation, elastic contact power)."""
     q, qd, z, zd, _ = _split(sys, y)
     gamma_dot = qd @ sys.psi_shear
-    traction = sys.shear_weight * jnp.tanh(sys.layer_spacing * gamma_dot / sys.slip_rate_smoothing)
+    traction = -shear_traction(sys.layer_spacing * gamma_dot, sys.shear_weight, sys.slip_rate_smoothing)
     u = z - q @ sys.phi_spheres
     v = zd - qd @ sys.phi_spheres
     fb, eb, ft, et = _sphere_forces(sys, u, v)

@@ -1,0 +1,283 @@
+"""Free–free Kirchhoff plate with longitudinal holes: modes by Rayleigh–Ritz (paper Section 8).
+
+**Coordinates.** The plate occupies 0 ≤ x ≤ a (``length``), 0 ≤ y ≤ b (``width``), with
+thickness h; z is measured from the mid-plane. A hole's ``lateral`` position is measured
+from the plate's centre (an x-hole lies on the line y = b/2 + lateral, a y-hole on
+x = a/2 + lateral) and its ``offset`` is the depth of its axis above the mid-plane. Each
+hole starts at the edge (x = 0 or y = 0) and runs ``hole.length`` along its axis; its fill
+extent [fill_start, fill_end] is measured from that edge.
+
+**Basis.** w(x, y) = Σ c_mn X_m(x) Y_n(y), m, n = 0…N−1 (N = ``basis_size``, static), where
+X_0 = 1, X_1 = √3(2x/a − 1) (the rigid translation and rotation, ∫X² = a) and X_{k+2} the
+free–free beam functions of ``beam.free_free_shapes`` (∫φ² = a). X_0Y_0, X_1Y_0 and
+X_0Y_1 have zero curvature, so exactly three eigenvalues are (numerically) zero: the
+plate's rigid-body modes. Rayleigh–Ritz frequencies are upper bounds that decrease as N grows.
+
+**Energies.** U = (D/2)∫∫[w_xx² + w_yy² + 2ν w_xx w_yy + 2(1−ν) w_xy²] dA with
+D = Eh³/(12(1−ν²)) and T = (ω²/2)∫∫ρh w² dA. Both are separable, so K and M are Kronecker
+products of 1-D Gauss–Legendre integrals of X^(p) X^(q) (p, q ≤ 2).
+
+**Holes: line-mass / line-stiffness strip model (an approximation).** A hole of radius R
+is not resolved across the plate: it is a line along its axis carrying
+  * a removed mass ρπR² per length, T_hole = −(ω²/2) ρπR² ∫ w² ds, and
+  * a removed bending stiffness for curvature along its axis only, with the hole's second
+    moment about the plate's mid-plane I_h = πR⁴/4 + πR²·offset²:
+    U_hole = −(E/2) I_h ∫ w_ss² ds (s = x for x-holes, y for y-holes; beam-like, E rather
+    than E/(1−ν²), no twisting or transverse-curvature loss).
+Where an x-hole crosses a y-hole the shared volume (16R³/3 each, 16 crossings in the
+paper's plate: 0.2 % of its mass) is removed twice. The model is accurate when the holes
+are small and far apart compared with the modal wavelengths (6 mm holes at 60 mm pitch
+versus ≥ 100 mm half-wavelengths for the first modes).
+
+**Particles** are an added line mass (kg/m) on each hole over its fill extent, without
+stiffness.
+
+**Eigenproblem.** K v = ω² M v is reduced with M = LLᵀ to the symmetric eigenproblem of
+L⁻¹KL⁻ᵀ and solved with ``eigh``. Eigenvalues (frequencies) are differentiable in every
+physical parameter, also for repeated frequencies (the square plate's pairs). Mode shapes
+of a repeated frequency are any orthonormal basis of its eigenspace: they, and their
+gradients, are not unique, so differentiate only quantities invariant within such a pair
+(e.g. the sum of the pair's frequencies).
+"""
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.linalg import solve_triangular
+from jaxtyping import Array, Float
+
+from pdjax._smooth import safe_sqrt
+from pdjax._validate import check_range
+from pdjax.beam import free_free_shapes
+from pdjax.material import STEEL, Material
+from pdjax.packing import Hole
+
+#: Number of rigid-body modes of a free plate (translation and two rotations).
+RIGID_BODY_MODES = 3
+#: Minimum wall between a hole and a plate face or edge, or between parallel holes, m.
+MIN_WALL = 0.5e-3
+
+
+def beam_basis(x, length, count):
+    """The 1-D Ritz functions X_0…X_{count−1} on [0, length] and their derivatives.
+
+    X_0 = 1, X_1 = √3(2x/L − 1), X_{k+2} = k-th free–free beam function; all with
+    ∫₀ᴸ X² dx = L. **Arguments:** ``x`` positions (m, any shape); ``length`` L (m);
+    ``count`` (static, ≥ 2). **Returns** ``(X, X', X'')``, each (count, *x.shape), in 1, 1/m, 1/m².
+    """
+    x = jnp.asarray(x, jnp.float64)
+    ones, zeros = jnp.ones_like(x), jnp.zeros_like(x)
+    root3 = math.sqrt(3.0)
+    rigid = (jnp.stack([ones, root3 * (2.0 * x / length - 1.0)]),
+             jnp.stack([zeros, 2.0 * root3 / length * ones]),
+             jnp.stack([zeros, zeros]))
+    if count == 2:
+        return rigid
+    elastic = free_free_shapes(x, length, count - 2)
+    return tuple(jnp.concatenate([r, e]) for r, e in zip(rigid, elastic))
+
+
+def _gauss_nodes(start, end, order):
+    """Gauss–Legendre nodes and weights on [start, end] (differentiable in the ends)."""
+    xi, wi = np.polynomial.legendre.leggauss(order)
+    half = 0.5 * (end - start)
+    return start + half * (jnp.asarray(xi) + 1.0), half * jnp.asarray(wi)
+
+
+def _integrals(start, end, length, count, order):
+    """1-D matrices ∫ X_i^(p) X_j^(q) dx over [start, end] ⊂ [0, length].
+
+    **Returns** a dict keyed by (p, q) ∈ {(0,0), (1,1), (2,2), (2,0)}, each (count, count).
+    """
+    x, w = _gauss_nodes(start, end, order)
+    d = beam_basis(x, length, count)
+    return {(p, q): (d[p] * w) @ d[q].T for p, q in ((0, 0), (1, 1), (2, 2), (2, 0))}
+
+
+class Plate(eqx.Module):
+    """A free–free rectangular plate with longitudinal holes along x and along y.
+
+    **Fields:** ``length`` a along x and ``width`` b along y (m); ``thickness`` h (m);
+    ``material``; ``holes_x``, ``holes_y`` tuples of ``Hole`` (see the module docstring
+    for their coordinates); ``line_mass_x``, ``line_mass_y`` the particles' added mass per
+    length on each hole over its fill extent (kg/m, one per hole, default 0);
+    ``basis_size`` N (static: N² Ritz functions); ``quadrature_order`` Gauss points per
+    1-D integral (static, default 6N + 40).
+    """
+
+    length: Float[Array, ""]
+    width: Float[Array, ""]
+    thickness: Float[Array, ""]
+    material: Material
+    holes_x: tuple
+    holes_y: tuple
+    line_mass_x: Float[Array, " nx"]
+    line_mass_y: Float[Array, " ny"]
+    basis_size: int = eqx.field(static=True, default=10)
+    quadrature_order: int = eqx.field(static=True, default=100)
+
+    def __init__(self, length, width, thickness, material=STEEL, holes_x=(), holes_y=(), line_mass_x=None,
+                 line_mass_y=None, basis_size=10, quadrature_order=None, min_wall=MIN_WALL):
+        self.length = check_range(length, "plate length", 0.0, lo_open=True, unit="m")
+        self.width = check_range(width, "plate width", 0.0, lo_open=True, unit="m")
+        self.thickness = check_range(thickness, "plate thickness", 0.0, lo_open=True, unit="m")
+        check_range(material.poisson_ratio, "plate poisson_ratio", 0.0, 0.5, lo_open=True, hi_open=True)
+        self.material = material
+        self.basis_size = int(check_range(basis_size, "basis_size", 3.0))
+        order = 6 * self.basis_size + 40 if quadrature_order is None else quadrature_order
+        self.quadrature_order = int(check_range(order, "quadrature_order", 2.0))
+        self.holes_x, self.holes_y = tuple(holes_x), tuple(holes_y)
+        for axis, holes, along, across in (("x", self.holes_x, self.length, self.width),
+                                           ("y", self.holes_y, self.width, self.length)):
+            for i, h in enumerate(holes):
+                check_range(0.5 * self.thickness - (jnp.abs(h.offset) + h.radius),
+                            f"hole {axis}{i} wall (top/bottom)", min_wall, unit="m")
+                check_range(0.5 * across - (jnp.abs(h.lateral) + h.radius), f"hole {axis}{i} wall (side)",
+                            min_wall, unit="m")
+                check_range(along - h.length, f"plate {'length' if axis == 'x' else 'width'} - hole {axis}{i} length",
+                            0.0, unit="m")
+                for j in range(i):
+                    o = holes[j]
+                    gap = jnp.hypot(h.offset - o.offset, h.lateral - o.lateral) - h.radius - o.radius
+                    check_range(gap, f"wall between holes {axis}{j} and {axis}{i}", min_wall, unit="m")
+        self.line_mass_x = check_range(jnp.zeros(len(self.holes_x)) if line_mass_x is None else line_mass_x,
+                                       "line_mass_x", 0.0, unit="kg/m").reshape(len(self.holes_x))
+        self.line_mass_y = check_range(jnp.zeros(len(self.holes_y)) if line_mass_y is None else line_mass_y,
+                                       "line_mass_y", 0.0, unit="kg/m").reshape(len(self.holes_y))
+
+    @property
+    def flexural_rigidity(self):
+        """D = Eh³/(12(1 − ν²)), N·m."""
+        m = self.material
+        return m.youngs_modulus * self.thickness**3 / (12.0 * (1.0 - m.poisson_ratio**2))
+
+    @property
+    def mass(self):
+        """Total mass in the strip model: solid plate − ρπR²·length per hole + particles, kg."""
+        rho = self.material.density
+        holes = sum(rho * math.pi * h.radius**2 * h.length for h in self.holes_x + self.holes_y)
+        particles = sum(mu * h.fill_length for mu, h in zip(self.line_mass_x, self.holes_x)) + sum(
+            mu * h.fill_length for mu, h in zip(self.line_mass_y, self.holes_y))
+        return rho * self.length * self.width * self.thickness - holes + particles
+
+
+def stiffness_and_mass(plate: Plate):
+    """Ritz stiffness K (N/m) and mass M (kg) matrices, each (N², N²).
+
+    Index m·N + n is the function X_m(x)Y_n(y); w = Σ c X_mY_n, U = ½cᵀKc, T = ½ω²cᵀMc.
+    """
+    n, q = plate.basis_size, plate.quadrature_order
+    a, b, h = plate.length, plate.width, plate.thickness
+    mat = plate.material
+    nu, rho, E = mat.poisson_ratio, mat.density, mat.youngs_modulus
+    ix = _integrals(0.0, a, a, n, q)
+    iy = _integrals(0.0, b, b, n, q)
+    cross = jnp.kron(ix[2, 0], iy[2, 0].T)
+    K = plate.flexural_rigidity * (jnp.kron(ix[2, 2], iy[0, 0]) + jnp.kron(ix[0, 0], iy[2, 2])
+                                   + nu * (cross + cross.T) + 2.0 * (1.0 - nu) * jnp.kron(ix[1, 1], iy[1, 1]))
+    M = rho * h * jnp.kron(ix[0, 0], iy[0, 0])
+
+    def line(hole, mu, along_length, across_length, along_is_x):
+        across = beam_basis(0.5 * across_length + hole.lateral, across_length, n)[0]
+        point = jnp.outer(across, across)
+        full = _integrals(0.0, hole.length, along_length, n, q)
+        fill = _integrals(hole.fill_start, hole.fill_end, along_length, n, q)
+        second_moment = math.pi * hole.radius**4 / 4.0 + math.pi * hole.radius**2 * hole.offset**2
+        area = math.pi * hole.radius**2
+        mass = -rho * area * full[0, 0] + mu * fill[0, 0]
+        stiff = -E * second_moment * full[2, 2]
+        order = (lambda u, v: jnp.kron(u, v)) if along_is_x else (lambda u, v: jnp.kron(v, u))
+        return order(stiff, point), order(mass, point)
+
+    for hole, mu in zip(plate.holes_x, plate.line_mass_x):
+        dK, dM = line(hole, mu, a, b, True)
+        K, M = K + dK, M + dM
+    for hole, mu in zip(plate.holes_y, plate.line_mass_y):
+        dK, dM = line(hole, mu, b, a, False)
+        K, M = K + dK, M + dM
+    return 0.5 * (K + K.T), 0.5 * (M + M.T)
+
+
+def _reduced(plate):
+    """L⁻¹KL⁻ᵀ with M = LLᵀ, and L."""
+    K, M = stiffness_and_mass(plate)
+    L = jnp.linalg.cholesky(M)
+    LinvK = solve_triangular(L, K, lower=True)
+    A = solve_triangular(L, LinvK.T, lower=True)
+    return 0.5 * (A + A.T), L
+
+
+def _hertz(eigenvalues):
+    """f = √max(ω², 0)/2π, with zero gradient for the (round-off) rigid-body eigenvalues."""
+    return safe_sqrt(eigenvalues) / (2.0 * math.pi)
+
+
+def natural_frequencies(plate: Plate):
+    """All N² Ritz natural frequencies, ascending, Hz (the first three are rigid, ≈ 0)."""
+    A, _ = _reduced(plate)
+    return _hertz(jnp.linalg.eigvalsh(A))
+
+
+def modes(plate: Plate):
+    """Natural frequencies and mass-normalised mode shapes.
+
+    **Returns** ``(frequencies, coefficients)``: (N²,) in Hz ascending, and (N², N²) whose
+    column k holds the Ritz coefficients of mode k, normalised cᵀMc = 1 (so w is in
+    m per √kg of modal coordinate). Shapes of repeated frequencies are not unique.
+    """
+    A, L = _reduced(plate)
+    eigenvalues, u = jnp.linalg.eigh(A)
+    coefficients = solve_triangular(L.T, u, lower=False)
+    return _hertz(eigenvalues), coefficients
+
+
+def elastic_frequencies(plate: Plate, count):
+    """The first ``count`` (static) elastic natural frequencies (rigid modes dropped), Hz."""
+    return natural_frequencies(plate)[RIGID_BODY_MODES:RIGID_BODY_MODES + count]
+
+
+def elastic_modes(plate: Plate, count):
+    """``modes`` without the three rigid-body modes: (count,) Hz and (N², count) coefficients."""
+    f, c = modes(plate)
+    return f[RIGID_BODY_MODES:RIGID_BODY_MODES + count], c[:, RIGID_BODY_MODES:RIGID_BODY_MODES + count]
+
+
+def evaluate(plate: Plate, coefficients, x, y):
+    """Deflection and curvatures of Ritz fields at points (x, y) (m, from the corner).
+
+    **Arguments:** ``coefficients`` (N²,) or (N², K) (e.g. columns of ``modes``); ``x``,
+    ``y`` broadcastable point arrays. **Returns** ``(w, w_xx, w_yy, w_xy)`` in the unit of
+    the coefficients times 1, 1/m², 1/m², 1/m²; shape (*points) for (N²,) coefficients,
+    (K, *points) for (N², K).
+    """
+    n = plate.basis_size
+    x, y = jnp.broadcast_arrays(jnp.asarray(x, jnp.float64), jnp.asarray(y, jnp.float64))
+    X, dX, ddX = beam_basis(x, plate.length, n)
+    Y, dY, ddY = beam_basis(y, plate.width, n)
+    c = jnp.asarray(coefficients)
+    vector = c.ndim == 1
+    c = c.reshape(n, n, -1)
+
+    def field(u, v):
+        return jnp.einsum("mnk,m...,n...->k...", c, u, v)
+
+    out = (field(X, Y), field(ddX, Y), field(X, ddY), field(dX, dY))
+    return tuple(o[0] for o in out) if vector else out
+
+
+def paper_plate(hole_offset=0.0, hole_pitch=60e-3, line_mass=0.0, basis_size=10, material=STEEL):
+    """The paper's test plate: steel 300 × 300 × 13 mm, four 6 mm through-holes each way.
+
+    "Uniformly spaced" is read as a 60 mm pitch: hole axes at 60, 120, 180, 240 mm from an
+    edge (lateral −90, −30, 30, 90 mm), the same in x and y (Fig. 21 is missing). All
+    holes lie at depth ``hole_offset`` (default the mid-plane) so the x- and y-holes cross:
+    a 13 mm plate cannot stack two 6 mm holes with safe walls (docs/MODEL.md, packing).
+    ``line_mass`` (kg/m) adds particles along the full length of every hole.
+    """
+    side, thickness, diameter = 0.3, 13e-3, 6e-3
+    lateral = tuple((k - 1.5) * hole_pitch for k in range(4))
+    holes = tuple(Hole(diameter, side, offset=hole_offset, lateral=s) for s in lateral)
+    masses = jnp.full(4, line_mass, jnp.float64)
+    return Plate(side, side, thickness, material, holes, holes, masses, masses, basis_size=basis_size)
