@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pdjax.excitation import BandLimitedRandom
-from pdjax.frf import half_power, welch_h1
+from pdjax.frf import half_power, half_power_fit, welch_h1
 from pdjax.simulate import ModalSystem, default_max_steps, simulate
 
 
@@ -34,8 +34,8 @@ class DampingEstimate(eqx.Module):
 
 
 def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resolution_hz=1.0, averages=2,
-                transient=0.3, method="periodic", measurement=0, seed=0, sample_rate=16384.0, rtol=1e-6,
-                max_steps=None, progress=False):
+                transient=0.3, method="periodic", peak="fit", measurement=0, seed=0, sample_rate=16384.0,
+                rtol=1e-6, max_steps=None, progress=False):
     """Simulate the paper's test and extract each mode's damping from the H1 accelerance.
 
     **Arguments:** ``modes`` elastic modes to report; ``force_rms`` N and ``band_hz`` of the
@@ -43,6 +43,9 @@ def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resol
     segments; ``transient`` s discarded first; ``method`` "periodic" (random-phase
     multisine of period 1/resolution, whole periods, no window: no leakage, the default) or
     "random" (the experiment's continuous random force, Hann windows, 50 % overlap);
+    ``peak`` "fit" (half-power bandwidth of a least-squares single-mode fit, robust to the
+    line scatter of a non-linear response; default) or "lines" (interpolated line
+    crossings, the paper's procedure on a clean spectrum);
     ``measurement`` index of the measurement point; ``seed`` of the force.
     **Returns** a ``DampingEstimate``.
     """
@@ -64,6 +67,9 @@ def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resol
                              window="boxcar" if periodic else "hann")
     f_guess = np.asarray(sys.omega)[2:2 + modes] / (2.0 * math.pi)
     lo, hi = mode_bands(f_guess)
-    results = [half_power(freqs, h, a, b) for a, b in zip(lo, hi)]
+    if peak not in ("fit", "lines"):
+        raise ValueError(f"peak = {peak!r} is not one of 'fit', 'lines'")
+    extract = half_power_fit if peak == "fit" else half_power
+    results = [extract(freqs, h, a, b) for a, b in zip(lo, hi)]
     return DampingEstimate(jnp.stack([r[0] for r in results]), jnp.stack([r[1] for r in results]), freqs, h, coh,
                            response)

@@ -90,6 +90,35 @@ def half_power(freqs, frf, f_lo, f_hi):
     return f_n, zeta
 
 
+def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
+    """Half-power damping of a least-squares single-mode fit to |frf| inside [f_lo, f_hi].
+
+    For one mode the inverse squared receptance is a quadratic in f²:
+    1/|H_x|² ∝ f⁴ − 2f_n²(1 − 2ζ²) f² + f_n⁴. It is fitted by weighted linear least squares
+    (weights |H_x|⁴, so every line counts alike) to the lines within ``level`` of the peak,
+    giving f_n and ζ of the fitted resonance, whose half-power bandwidth is 2ζf_n. Robust to
+    the line-to-line scatter a non-linear (impacting) response puts in an H1 estimate, where
+    line crossings (``half_power``) pick noise dips. ``kind`` says what ``frf`` is
+    (accelerance and mobility are divided by (2πf)² or 2πf first). **Returns** ``(f_n, zeta)``.
+    """
+    power = {"displacement": 0, "velocity": 1, "acceleration": 2}[kind]
+    w = 2.0 * math.pi * freqs
+    receptance = jnp.abs(frf) / jnp.where(w > 0, w, 1.0) ** power
+    band = (freqs >= f_lo) & (freqs <= f_hi)
+    peak = jnp.max(jnp.where(band, receptance, 0.0))
+    use = band & (receptance >= level * peak)
+    x = (freqs / jnp.where(band, freqs, 1.0).max()) ** 2  # scaled f², conditioning
+    y = 1.0 / jnp.where(use, receptance, 1.0) ** 2 * peak**2
+    weight = jnp.where(use, (receptance / peak) ** 4, 0.0)
+    basis = jnp.stack([x**2, x, jnp.ones_like(x)], axis=-1) * jnp.sqrt(weight)[:, None]
+    a, b, c = jnp.linalg.lstsq(basis, y * jnp.sqrt(weight))[0]
+    fn2 = jnp.sqrt(c / a)
+    one_minus = -b / (2.0 * jnp.sqrt(a * c))
+    zeta = jnp.sqrt(jnp.maximum(0.5 * (1.0 - one_minus), 0.0))
+    scale = jnp.where(band, freqs, 1.0).max()
+    return scale * jnp.sqrt(fn2), zeta
+
+
 def ring_down(signal, sample_rate, f_lo, f_hi, upper=0.5, lower=0.01, window=None):
     """Damping ratio from the free decay of one mode: Hilbert envelope, log-linear fit.
 

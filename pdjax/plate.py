@@ -125,9 +125,11 @@ class Plate(eqx.Module):
         self.thickness = check_range(thickness, "plate thickness", 0.0, lo_open=True, unit="m")
         check_range(material.poisson_ratio, "plate poisson_ratio", 0.0, 0.5, lo_open=True, hi_open=True)
         self.material = material
-        self.basis_size = int(check_range(basis_size, "basis_size", 3.0))
+        check_range(basis_size, "basis_size", 3.0)  # static ints: checked, kept as Python ints
+        self.basis_size = int(basis_size)
         order = 6 * self.basis_size + 40 if quadrature_order is None else quadrature_order
-        self.quadrature_order = int(check_range(order, "quadrature_order", 2.0))
+        check_range(order, "quadrature_order", 2.0)
+        self.quadrature_order = int(order)
         self.holes_x, self.holes_y = tuple(holes_x), tuple(holes_y)
         for axis, holes, along, across in (("x", self.holes_x, self.length, self.width),
                                            ("y", self.holes_y, self.width, self.length)):

@@ -151,3 +151,24 @@ def test_stiff_solver_agrees_with_explicit(beam):
     for name in ("work", "structural", "shear", "impact"):
         a, b = (float(r.ledger[name][-1]) for r in runs)
         assert abs(a / b - 1) < 1e-4, (name, a, b)
+
+
+def test_half_power_fit_is_robust_to_line_scatter():
+    """Analytic three-mode FRF: both extractions recover ζ; with 20 % multiplicative line
+    scatter (as impacts put into H1) the least-squares fit stays within 30 %, while raw
+    line crossings do not (which is why frf_damping fits)."""
+    from pdjax.frf import half_power_fit
+
+    f = jnp.arange(0.0, 3000.0, 1.0)
+    omega = 2 * math.pi * jnp.array([0.0, 350.0, 964.0, 1890.0])
+    zeta = jnp.array([0.0, 0.01, 0.003, 0.02])
+    h = modal_frf(f, omega, zeta, jnp.array([1.0, 1.5, -1.2, 0.8]), jnp.array([1.0, 2.0, 1.9, 2.1]))
+    noisy = h * (1 + 0.2 * np.random.default_rng(0).standard_normal(f.shape))
+    bands = ((200, 650), (650, 1400), (1400, 2800))
+    crossing_errors = []
+    for k, (lo, hi) in enumerate(bands):
+        assert abs(half_power(f, h, lo, hi)[1] / zeta[k + 1] - 1) < 0.01
+        assert abs(half_power_fit(f, h, lo, hi)[1] / zeta[k + 1] - 1) < 0.01
+        assert abs(half_power_fit(f, noisy, lo, hi)[1] / zeta[k + 1] - 1) < 0.3
+        crossing_errors.append(abs(half_power(f, noisy, lo, hi)[1] / zeta[k + 1] - 1))
+    assert max(crossing_errors) > 0.3

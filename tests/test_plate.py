@@ -1,0 +1,253 @@
+"""Free–free Kirchhoff plate by Rayleigh–Ritz (paper Section 8)."""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from conftest import HOLE_RADIUS as R
+from pdjax._validate import PdjaxInputError
+from pdjax.material import STEEL, Material
+from pdjax.packing import Hole
+from pdjax.plate import (
+    Plate,
+    elastic_frequencies,
+    evaluate,
+    modes,
+    natural_frequencies,
+    paper_plate,
+    stiffness_and_mass,
+)
+
+SIDE, H, RHO, E, NU = 0.3, 13e-3, 7800.0, 2.0e11, 0.3
+#: Free square plate, ν = 0.3, λ = ω a² √(ρh/D), first eight elastic modes (Leissa).
+LEISSA = np.array([13.47, 19.60, 24.27, 34.80, 34.80, 61.09, 61.09, 63.69])
+#: Basis size for the comparison: the beam-function basis forces w_xx = 0 (not
+#: w_xx + ν w_yy = 0) on the edges, so convergence is algebraic; N = 12 is within 0.43 %.
+N_LEISSA = 12
+N_PAPER = 10
+
+_freqs = eqx.filter_jit(natural_frequencies)
+_modes = eqx.filter_jit(modes)
+_matrices = eqx.filter_jit(stiffness_and_mass)
+_evaluate = eqx.filter_jit(evaluate)
+
+
+def square(side=SIDE, thickness=H, modulus=E, basis_size=N_LEISSA):
+    return Plate(side, side, thickness, Material(RHO, modulus, NU), basis_size=basis_size)
+
+
+def frequency_parameter(f_hz, side=SIDE, thickness=H, modulus=E):
+    D = modulus * thickness**3 / (12.0 * (1.0 - NU**2))
+    return 2.0 * math.pi * np.asarray(f_hz) * side**2 * math.sqrt(RHO * thickness / D)
+
+
+def _gauss(order, length):
+    xi, wi = np.polynomial.legendre.leggauss(order)
+    return 0.5 * length * (xi + 1.0), 0.5 * length * wi
+
+
+@pytest.fixture(scope="module")
+def plain():
+    return np.asarray(_freqs(square()))
+
+
+@pytest.fixture(scope="module")
+def drilled():
+    return np.asarray(_freqs(paper_plate(basis_size=N_PAPER)))
+
+
+# --------------------------------------------------------------------------- plain plate
+
+
+def test_leissa_frequency_parameters(plain):
+    lam = frequency_parameter(plain[3:11])
+    np.testing.assert_allclose(lam, LEISSA, rtol=5e-3)
+    assert np.all(lam >= LEISSA * (1 - 1e-4)), "Ritz values are upper bounds"
+    # The symmetric pairs are degenerate to round-off.
+    assert abs(lam[3] - lam[4]) < 1e-9 * lam[3] and abs(lam[5] - lam[6]) < 1e-9 * lam[5]
+
+
+def test_three_rigid_body_modes(plain, drilled):
+    for f in (plain, drilled):
+        ratio = (f / f[3]) ** 2
+        assert np.sum(ratio < 1e-8) == 3
+        assert ratio[3] == 1.0 and np.all(np.diff(f) >= 0)
+
+
+def test_basis_convergence(plain):
+    lam = [frequency_parameter(np.asarray(_freqs(square(basis_size=n)))[3:11]) for n in (6, 8, 10)]
+    lam.append(frequency_parameter(plain[3:11]))
+    lam.append(frequency_parameter(np.asarray(_freqs(square(basis_size=14)))[3:11]))
+    lam = np.array(lam)
+    # Nested bases: the Ritz upper bounds decrease monotonically with N.
+    assert np.all(np.diff(lam, axis=0) < 1e-9 * lam[1:])
+    assert np.max(np.abs(lam[-1] / lam[-2] - 1.0)) < 1e-3
+
+
+def test_analytic_scalings(plain):
+    f = plain[3:11]
+    np.testing.assert_allclose(np.asarray(_freqs(square(modulus=4.0 * E)))[3:11], 2.0 * f, rtol=1e-10)
+    np.testing.assert_allclose(np.asarray(_freqs(square(thickness=1.7 * H)))[3:11], 1.7 * f, rtol=1e-10)
+    np.testing.assert_allclose(np.asarray(_freqs(square(side=1.5 * SIDE)))[3:11], f / 1.5**2, rtol=1e-10)
+
+
+def test_narrow_strip_tends_to_the_beam():
+    # A narrow free strip bends anticlastically, so its first bending frequency tends to the
+    # Euler–Bernoulli beam's with E (not the plate's D = E h³/12(1 − ν²)), from above.
+    f = np.asarray(_freqs(Plate(1.0, 0.05, H, STEEL, basis_size=N_LEISSA)))[3]
+    beam = 4.730040745**2 * math.sqrt(E * H**2 / (12.0 * RHO)) / (2.0 * math.pi)
+    assert 0.0 < f / beam - 1.0 < 0.01
+
+
+# --------------------------------------------------------------------------- gradients
+
+
+def _paper_frequencies(thickness, modulus):
+    base = paper_plate(basis_size=N_PAPER)
+    plate = Plate(base.length, base.width, thickness, Material(RHO, modulus, NU), base.holes_x, base.holes_y,
+                  base.line_mass_x, base.line_mass_y, basis_size=N_PAPER)
+    return elastic_frequencies(plate, 8)
+
+
+_paper_f = jax.jit(_paper_frequencies)
+_paper_grad = jax.jit(jax.grad(lambda h, e, w: w @ _paper_frequencies(h, e), argnums=(0, 1)))
+
+
+@pytest.mark.parametrize("weights", [
+    [1, 0, 0, 0, 0, 0, 0, 0],  # first mode
+    [0, 0, 0, 1, 1, 0, 0, 0],  # a degenerate pair, summed
+    [0, 0, 0, 0, 0, 1, 0, 0],  # one member of a degenerate pair
+    [0, 0, 0, 0, 0, 0, 0, 1],
+], ids=["mode1", "pair45", "mode6", "mode8"])
+def test_frequency_gradients_match_finite_differences(weights):
+    w = jnp.asarray(weights, jnp.float64)
+    g_h, g_e = (float(g) for g in _paper_grad(H, E, w))
+    assert math.isfinite(g_h) and math.isfinite(g_e)
+    step_h, step_e = 1e-4 * H, 1e-4 * E
+    fd_h = float(w @ (_paper_f(H + step_h, E) - _paper_f(H - step_h, E))) / (2 * step_h)
+    fd_e = float(w @ (_paper_f(H, E + step_e) - _paper_f(H, E - step_e))) / (2 * step_e)
+    assert g_h == pytest.approx(fd_h, rel=1e-5)
+    assert g_e == pytest.approx(fd_e, rel=1e-5)
+    # f ∝ √E exactly (mass does not depend on E, every stiffness term ∝ E).
+    assert g_e == pytest.approx(float(w @ _paper_f(H, E)) / (2 * E), rel=1e-8)
+
+
+def test_degenerate_pair_gradients_are_finite_and_equal():
+    g_h4 = float(_paper_grad(H, E, jnp.eye(8)[3])[0])
+    g_h5 = float(_paper_grad(H, E, jnp.eye(8)[4])[0])
+    assert math.isfinite(g_h4) and g_h4 == pytest.approx(g_h5, rel=1e-6)
+
+
+# --------------------------------------------------------------------------- holes and particles
+
+
+def test_hole_mass_is_the_line_mass(drilled):
+    plate = paper_plate(basis_size=N_PAPER)
+    _, M = _matrices(plate)
+    expected = RHO * SIDE * SIDE * H - 8 * RHO * math.pi * R**2 * SIDE
+    assert float(M[0, 0]) == pytest.approx(expected, rel=1e-12)  # X_0Y_0 = 1: rigid translation
+    assert float(plate.mass) == pytest.approx(expected, rel=1e-14)
+    removed = 1.0 - expected / (RHO * SIDE * SIDE * H)
+    assert removed == pytest.approx(0.058, abs=1e-3)  # "5.8 % of the volume" (crossings counted twice)
+
+
+def test_holes_change_frequencies_by_a_few_percent(drilled):
+    solid = np.asarray(_freqs(square(basis_size=N_PAPER)))[3:11]
+    change = drilled[3:11] / solid - 1.0
+    assert np.all(np.abs(change) < 0.05) and np.max(np.abs(change)) > 1e-3
+    # Mid-plane holes remove 5.8 % of mass but far less stiffness: frequencies rise.
+    assert np.all(change > 0)
+
+
+def test_deeper_holes_remove_more_stiffness(drilled):
+    deep = np.asarray(_freqs(paper_plate(hole_offset=2.5e-3, basis_size=N_PAPER)))
+    assert np.all(deep[3:11] < drilled[3:11])
+
+
+def test_particle_line_mass_lowers_frequencies(drilled):
+    mu = 0.625 * 16300.0 * math.pi * R**2  # tungsten carbide at Θ = 1, kg/m
+    plate = paper_plate(line_mass=mu, basis_size=N_PAPER)
+    filled = np.asarray(_freqs(plate))
+    assert np.all(filled[3:11] < drilled[3:11])
+    _, M = _matrices(plate)
+    assert float(M[0, 0]) == pytest.approx(float(plate.mass), rel=1e-12)
+    assert float(plate.mass) - float(paper_plate(basis_size=N_PAPER).mass) == pytest.approx(8 * mu * SIDE, rel=1e-12)
+
+
+def test_partial_fill_mass():
+    base = paper_plate(basis_size=N_PAPER)
+    holes = tuple(Hole(2 * R, SIDE, fill_start=0.0, fill_end=0.18, lateral=h.lateral) for h in base.holes_x)
+    plate = Plate(SIDE, SIDE, H, STEEL, holes, base.holes_y, [0.3, 0.3, 0.3, 0.0], None, basis_size=N_PAPER)
+    _, M = _matrices(plate)
+    assert float(M[0, 0]) == pytest.approx(float(base.mass) + 3 * 0.3 * 0.18, rel=1e-12)
+
+
+# --------------------------------------------------------------------------- mode shapes
+
+
+def test_modes_are_mass_normalised_and_satisfy_the_energies():
+    """Integrate T and U from ``evaluate`` on a grid and along the holes (independent of K, M)."""
+    plate = paper_plate(basis_size=N_PAPER)
+    f, c = _modes(plate)
+    f, c = np.asarray(f), np.asarray(c)[:, 3:9]
+    xg, wg = _gauss(80, SIDE)
+    X, Y = np.meshgrid(xg, xg, indexing="ij")
+    W2 = np.outer(wg, wg)
+    w, wxx, wyy, wxy = (np.asarray(a) for a in _evaluate(plate, c, X, Y))
+    D = float(plate.flexural_rigidity)
+    T = RHO * H * np.sum(W2 * w**2, axis=(1, 2))
+    U = D * np.sum(W2 * (wxx**2 + wyy**2 + 2 * NU * wxx * wyy + 2 * (1 - NU) * wxy**2), axis=(1, 2))
+    area, second = math.pi * R**2, math.pi * R**4 / 4.0
+    for hole in plate.holes_x:  # line y = b/2 + lateral
+        lw, lxx, _, _ = (np.asarray(a) for a in _evaluate(plate, c, xg, 0.5 * SIDE + float(hole.lateral)))
+        T -= RHO * area * np.sum(wg * lw**2, axis=1)
+        U -= E * second * np.sum(wg * lxx**2, axis=1)
+    for hole in plate.holes_y:  # line x = a/2 + lateral
+        lw, _, lyy, _ = (np.asarray(a) for a in _evaluate(plate, c, 0.5 * SIDE + float(hole.lateral), xg))
+        T -= RHO * area * np.sum(wg * lw**2, axis=1)
+        U -= E * second * np.sum(wg * lyy**2, axis=1)
+    np.testing.assert_allclose(T, 1.0, rtol=1e-9)
+    np.testing.assert_allclose(U, (2 * math.pi * f[3:9]) ** 2, rtol=1e-9)
+
+
+def test_curvatures_are_derivatives_of_w():
+    plate = square(basis_size=N_PAPER)
+    _, c = _modes(plate)
+    c = c[:, 3]
+    x0, y0, d = 0.07, 0.19, 1e-4
+    w = lambda x, y: float(_evaluate(plate, c, x, y)[0])  # noqa: E731
+    _, wxx, wyy, wxy = (float(a) for a in _evaluate(plate, c, x0, y0))
+    assert wxx == pytest.approx((w(x0 + d, y0) - 2 * w(x0, y0) + w(x0 - d, y0)) / d**2, rel=1e-5)
+    assert wyy == pytest.approx((w(x0, y0 + d) - 2 * w(x0, y0) + w(x0, y0 - d)) / d**2, rel=1e-5)
+    fd_xy = (w(x0 + d, y0 + d) - w(x0 + d, y0 - d) - w(x0 - d, y0 + d) + w(x0 - d, y0 - d)) / (4 * d**2)
+    assert wxy == pytest.approx(fd_xy, rel=1e-5)
+
+
+# --------------------------------------------------------------------------- validation
+
+
+@pytest.mark.parametrize("make, name", [
+    (lambda: Plate(0.3, 0.3, 0.0), "plate thickness"),
+    (lambda: Plate(-0.3, 0.3, H), "plate length"),
+    (lambda: Plate(0.3, 0.0, H), "plate width"),
+    (lambda: Plate(0.3, 0.3, H, Material(RHO, E, -0.1)), "plate poisson_ratio"),
+    (lambda: Plate(0.3, 0.3, H, basis_size=2), "basis_size"),
+    (lambda: paper_plate(hole_offset=3.2e-3), "hole x0 wall (top/bottom)"),
+    (lambda: Plate(0.3, 0.3, H, holes_y=(Hole(2 * R, 0.3, lateral=0.148),)), "hole y0 wall (side)"),
+    (lambda: Plate(0.3, 0.3, H, holes_x=(Hole(2 * R, 0.31),)), "plate length - hole x0 length"),
+    (lambda: Plate(0.3, 0.3, H, holes_x=(Hole(2 * R, 0.3), Hole(2 * R, 0.3, lateral=6.2e-3))),
+     "wall between holes x0 and x1"),
+    (lambda: Plate(0.3, 0.3, H, holes_x=(Hole(2 * R, 0.3),), line_mass_x=[-0.1]), "line_mass_x"),
+])
+def test_bad_inputs_name_the_parameter(make, name):
+    with pytest.raises(PdjaxInputError, match=name.replace("(", r"\(").replace(")", r"\)")):
+        make()
+
+
+def test_poisson_ratio_upper_bound():
+    with pytest.raises(PdjaxInputError, match="poisson_ratio"):
+        Plate(0.3, 0.3, H, Material(RHO, E, 0.5))
