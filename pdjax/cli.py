@@ -78,7 +78,7 @@ def _damping(args):
         print(f"simulating the paper's beam, {args.diameter_mm} mm {args.material}, packing {args.packing}: "
               f"{args.method} excitation, {args.averages} averages at {args.resolution_hz} Hz ...", file=sys.stderr)
     est = frf_damping(system, modes=5, resolution_hz=args.resolution_hz, averages=args.averages, method=args.method,
-                      seed=args.seed)
+                      peak=args.peak, seed=args.seed)
     f, z = np.asarray(est.frequency_hz), np.asarray(est.zeta)
     if not np.all(np.isfinite(z)):
         bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
@@ -87,7 +87,7 @@ def _damping(args):
         "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
         "particle_mass_kg": _particle_mass(bed),
         "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k])} for k in range(len(z))],
-        "route": f"frf-{args.method}", "material": args.material,
+        "route": f"frf-{args.method}-{args.peak}", "material": args.material,
     }
     if args.json:
         print(json.dumps(out))
@@ -211,6 +211,8 @@ def build_parser():
     p.add_argument("--averages", type=int, default=2, help="FRF averages (default 2)")
     p.add_argument("--method", choices=("periodic", "random"), default="periodic",
                    help="periodic random multisine (default, leakage-free) or continuous random with Hann windows")
+    p.add_argument("--peak", choices=("fit", "lines"), default="fit",
+                   help="half-power of a least-squares single-mode fit (default) or of interpolated line crossings")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_damping)
 

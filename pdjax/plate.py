@@ -131,15 +131,14 @@ class Plate(eqx.Module):
         check_range(order, "quadrature_order", 2.0)
         self.quadrature_order = int(order)
         self.holes_x, self.holes_y = tuple(holes_x), tuple(holes_y)
-        for axis, holes, along, across in (("x", self.holes_x, self.length, self.width),
-                                           ("y", self.holes_y, self.width, self.length)):
+        for axis, holes, along, across, side in (("x", self.holes_x, self.length, self.width, "length"),
+                                                 ("y", self.holes_y, self.width, self.length, "width")):
             for i, h in enumerate(holes):
                 check_range(0.5 * self.thickness - (jnp.abs(h.offset) + h.radius),
                             f"hole {axis}{i} wall (top/bottom)", min_wall, unit="m")
                 check_range(0.5 * across - (jnp.abs(h.lateral) + h.radius), f"hole {axis}{i} wall (side)",
                             min_wall, unit="m")
-                check_range(along - h.length, f"plate {'length' if axis == 'x' else 'width'} - hole {axis}{i} length",
-                            0.0, unit="m")
+                check_range(along - h.length, f"plate {side} - hole {axis}{i} length", 0.0, unit="m")
                 for j in range(i):
                     o = holes[j]
                     gap = jnp.hypot(h.offset - o.offset, h.lateral - o.lateral) - h.radius - o.radius

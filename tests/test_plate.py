@@ -175,7 +175,8 @@ def test_particle_line_mass_lowers_frequencies(drilled):
     assert np.all(filled[3:11] < drilled[3:11])
     _, M = _matrices(plate)
     assert float(M[0, 0]) == pytest.approx(float(plate.mass), rel=1e-12)
-    assert float(plate.mass) - float(paper_plate(basis_size=N_PAPER).mass) == pytest.approx(8 * mu * SIDE, rel=1e-12)
+    added = float(plate.mass) - float(paper_plate(basis_size=N_PAPER).mass)
+    assert added == pytest.approx(8 * mu * SIDE, rel=1e-12)
 
 
 def test_partial_fill_mass():

@@ -172,3 +172,13 @@ def test_half_power_fit_is_robust_to_line_scatter():
         assert abs(half_power_fit(f, noisy, lo, hi)[1] / zeta[k + 1] - 1) < 0.3
         crossing_errors.append(abs(half_power(f, noisy, lo, hi)[1] / zeta[k + 1] - 1))
     assert max(crossing_errors) > 0.3
+
+
+def test_outputs_are_consistent_derivatives(empty):
+    """Velocity is the time derivative of displacement and acceleration of velocity."""
+    r = simulate(empty, Harmonic(10.0, 500.0), 0.02, FS)
+    dt = 1.0 / FS
+    for lower, higher in ((r.displacement, r.velocity), (r.velocity, r.acceleration)):
+        numeric = (lower[:, 2:] - lower[:, :-2]) / (2 * dt)
+        ref = np.max(np.abs(higher))
+        assert np.max(np.abs(numeric - higher[:, 1:-1])) < 0.05 * ref
