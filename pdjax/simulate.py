@@ -212,6 +212,12 @@ class Response(eqx.Module):
     power: dict
     stored: Float[Array, " T"]
     num_steps: Array
+    status: Array
+
+    @property
+    def ok(self):
+        """True where the solve reached the end (``status`` 0; 1 = max_steps, 2 = other failure)."""
+        return self.status == 0
 
     def ledger_residual(self):
         """(work − stored − dissipation) / max|work|: the ledger's closure error over time."""
@@ -247,15 +253,17 @@ def default_max_steps(sys: ModalSystem, duration):
 
 
 def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, atol=1e-15, max_steps=None,
-             solver=None, adjoint=None, progress=False):
+             solver=None, adjoint=None, progress=False, throw=True):
     """Integrate the coupled model from rest for ``duration`` s; sample at ``sample_rate`` Hz.
 
     **Arguments:** ``sys`` from ``modal_system``; ``force`` a callable t ↦ N (see
     ``pdjax.excitation``); ``rtol``, ``atol`` of the adaptive step (Tsit5 by default);
     ``max_steps`` (static; default ``default_max_steps``); ``adjoint`` for gradients
-    (default diffrax's recursive checkpointing); ``progress`` prints a text progress meter.
-    **Returns** a ``Response``. **Raises** a
-    runtime error naming the fix if the step budget is exhausted or the step collapses.
+    (default diffrax's recursive checkpointing); ``progress`` prints a text progress meter;
+    ``throw`` (static) raises on failure, otherwise the failure is only recorded in
+    ``Response.status`` (for batches: see ``simulate_batch``). **Returns** a ``Response``.
+    **Raises** a runtime error naming the fix if the step budget is exhausted or the step
+    collapses.
     """
     duration = float(duration)
     check_range(duration, "duration", 0.0, lo_open=True, unit="s")
@@ -285,13 +293,40 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
         progress_meter=diffrax.TextProgressMeter() if progress else diffrax.NoProgressMeter(),
     )
     ys = sol.ys
-    ys = eqx.error_if(ys, sol.result == diffrax.RESULTS.max_steps_reached,
-                      f"simulation hit max_steps={max_steps} before the end: pass a larger max_steps, a shorter "
-                      "duration, looser rtol/atol, or a softer contact_modulus")
-    ys = eqx.error_if(ys, sol.result != diffrax.RESULTS.successful,
-                      "simulation failed (step size collapsed or non-finite state): loosen rtol/atol, raise "
-                      "contact_smoothing or slip_rate_smoothing, or check the inputs")
+    status = jnp.where(sol.result == diffrax.RESULTS.successful, 0,
+                       jnp.where(sol.result == diffrax.RESULTS.max_steps_reached, 1, 2))
+    if throw:
+        ys = eqx.error_if(ys, status == 1,
+                          f"simulation hit max_steps={max_steps} before the end: pass a larger max_steps, a shorter "
+                          "duration, looser rtol/atol, or a softer contact_modulus")
+        ys = eqx.error_if(ys, status == 2,
+                          "simulation failed (step size collapsed or non-finite state): loosen rtol/atol, raise "
+                          "contact_smoothing or slip_rate_smoothing, or check the inputs")
     ledger = {name: ys["ledger"][:, i] for i, name in enumerate(LEDGER[:4])}
     power = {name: ys["power"][:, i] for i, name in enumerate(LEDGER[:4])}
     return Response(ts, ys["x"].T, ys["v"].T, ys["a"].T, ys["f"], ledger, power, ys["stored"],
-                    sol.stats["num_steps"])
+                    sol.stats["num_steps"], status)
+
+
+def stack_systems(systems):
+    """Stack same-shaped ``ModalSystem`` s (same mode, sphere and node counts) into a batch."""
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *systems)
+
+
+def simulate_batch(systems: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, atol=1e-15,
+                   max_steps=None):
+    """``simulate`` over a batch of systems (leading axis, see ``stack_systems``) with vmap.
+
+    A failing member never raises and never poisons the others: its ``status`` is 1
+    (max_steps) or 2 (other failure) and the rest keep their values. ``max_steps`` is
+    shared; by default it is sized for the most demanding member.
+    """
+    duration = float(duration)
+    if max_steps is None:
+        count = systems.omega.shape[0]
+        max_steps = max(default_max_steps(jax.tree.map(lambda x: x[i], systems), duration) for i in range(count))
+
+    def one(sys):
+        return simulate(sys, force, duration, sample_rate, rtol, atol, max_steps, throw=False)
+
+    return eqx.filter_jit(eqx.filter_vmap(one))(systems)

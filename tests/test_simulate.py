@@ -182,3 +182,32 @@ def test_outputs_are_consistent_derivatives(empty):
         numeric = (lower[:, 2:] - lower[:, :-2]) / (2 * dt)
         ref = np.max(np.abs(higher))
         assert np.max(np.abs(numeric - higher[:, 1:-1])) < 0.05 * ref
+
+
+def test_batch_flags_a_failing_member_and_keeps_the_others(beam):
+    """Under vmap one member exhausting max_steps is flagged (status 1); the other keeps
+    the values of its own single run; nothing is silently NaN."""
+    from pdjax.simulate import simulate_batch, stack_systems
+
+    bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)  # full packing: not chaotic, so comparable
+    systems = [modal_system(beam, bed, num_modes=3, spheres_per_hole=2, shear_nodes=8, contact_modulus=e)
+               for e in (1e9, 1e12)]
+    force = BandLimitedRandom(10.0, 6400.0, duration=0.01)
+    single = [simulate(s, force, 0.005, FS, max_steps=20_000, throw=False) for s in systems]
+    steps = [int(r.num_steps) for r in single]
+    assert steps[0] < steps[1], steps  # the stiffer contact needs more steps: give it too few
+    budget = (steps[0] + steps[1]) // 2
+    batch = simulate_batch(stack_systems(systems), force, 0.005, FS, max_steps=budget)
+    assert np.asarray(batch.status).tolist() == [0, 1]
+    # Same values up to the solve's tolerance (vmapped steps are not bit-identical).
+    scale = float(np.max(np.abs(single[0].acceleration)))
+    np.testing.assert_allclose(np.asarray(batch.acceleration[0]), np.asarray(single[0].acceleration), rtol=0,
+                               atol=1e-4 * scale)
+    assert np.all(np.isfinite(np.asarray(batch.acceleration[0])))
+
+
+def test_same_inputs_and_seed_are_bit_identical(filled):
+    runs = [simulate(filled[0.5], BandLimitedRandom(10.0, 6400.0, duration=0.01, seed=7), 0.005, FS)
+            for _ in range(2)]
+    assert np.array_equal(np.asarray(runs[0].acceleration), np.asarray(runs[1].acceleration))
+    assert np.array_equal(np.asarray(runs[0].ledger["impact"]), np.asarray(runs[1].ledger["impact"]))
