@@ -100,14 +100,30 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     check_range(excitation_x, "excitation_x", 0.0, float(length), unit="m")
     measurement_x = jnp.atleast_1d(jnp.asarray(measurement_x, jnp.float64))
     check_range(measurement_x, "measurement_x", 0.0, float(length), unit="m")
-    mass = beam.mass_per_length * length
-    omega_el = 2.0 * math.pi * beam.bending_frequencies(num_modes)
-    omega = jnp.concatenate([jnp.zeros(2), omega_el])
     if zeta is None:
         base = np.asarray(EMPTY_BEAM_DAMPING)
         zeta = np.concatenate([base, np.full(max(num_modes - base.size, 0), base[-1])])[:num_modes]
     zeta = check_range(jnp.broadcast_to(jnp.asarray(zeta, jnp.float64), (num_modes,)), "zeta", 0.0, 1.0,
                        hi_open=True)
+    pressure_scale = check_range(pressure_scale, "pressure_scale", 0.0)
+    if bed is not None:
+        for hole in beam.section.holes:
+            check_bed_in_hole(bed, hole)
+    as_array = lambda x: None if x is None else jnp.asarray(x, jnp.float64)  # noqa: E731 (traced, not static)
+    return _assemble(beam, bed, num_modes, zeta, as_array(excitation_x), measurement_x, spheres_per_hole,
+                     as_array(restitution), as_array(contact_modulus), pressure_scale, shear_nodes,
+                     as_array(slip_rate_smoothing), as_array(contact_smoothing), as_array(gravity))
+
+
+@eqx.filter_jit
+def _assemble(beam, bed, num_modes, zeta, excitation_x, measurement_x, spheres_per_hole, restitution,
+              contact_modulus, pressure_scale, shear_nodes, slip_rate_smoothing, contact_smoothing, gravity):
+    """The numerical core of ``modal_system``, compiled once per shape (eager op-by-op
+    execution of the same code costs ~8 s of small compilations)."""
+    length = beam.length
+    mass = beam.mass_per_length * length
+    omega_el = 2.0 * math.pi * beam.bending_frequencies(num_modes)
+    omega = jnp.concatenate([jnp.zeros(2), omega_el])
     zeta = jnp.concatenate([jnp.zeros(2), zeta])
 
     def shapes(x):
@@ -121,11 +137,9 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
         return ModalSystem(omega, zeta, phi_force, phi_measure, empty, empty, jnp.zeros(0), jnp.zeros(0),
                            jnp.asarray(slip_rate_smoothing), jnp.zeros(0), jnp.zeros(0), jnp.zeros(0),
                            jnp.zeros(0), jnp.asarray(contact_smoothing), jnp.asarray(gravity))
-    pressure_scale = check_range(pressure_scale, "pressure_scale", 0.0)
     psi, weight, spacing = [], [], []
     sph = []
     for hole in holes:
-        check_bed_in_hole(bed, hole)
         x, w = fill_quadrature(hole, shear_nodes)
         psi.append(relative_slope(shapes(x)[1], w))
         t = pressure_scale * shear_force_per_length(bed, hole, gravity)
