@@ -170,13 +170,18 @@ def _simulate(args):
 def _modes(args):
     import numpy as np
 
-    from pdjax.beam import paper_beam
-
-    if args.structure != "beam":
-        raise ValueError(f"structure = {args.structure!r}: only 'beam' is available so far")
-    if args.count < 1:
+    if args.count < 1 or args.count > 20:
         raise ValueError(f"count = {args.count} is outside the allowed range [1, 20]")
-    f = np.asarray(paper_beam().bending_frequencies(args.count))
+    if args.structure == "beam":
+        from pdjax.beam import paper_beam
+
+        f = np.asarray(paper_beam().bending_frequencies(args.count))
+    elif args.structure == "plate":
+        from pdjax.plate import elastic_frequencies, paper_plate
+
+        f = np.asarray(elastic_frequencies(paper_plate(basis_size=12), args.count))
+    else:
+        raise ValueError(f"structure = {args.structure!r} is not one of 'beam', 'plate'")
     out = {"structure": args.structure, "frequencies_hz": [float(x) for x in f]}
     print(json.dumps(out) if args.json else "\n".join(f"{k + 1:>3} {x:10.2f} Hz" for k, x in enumerate(f)))
 
@@ -232,7 +237,7 @@ def build_parser():
     p.set_defaults(func=_simulate)
 
     p = sub.add_parser("modes", help="natural frequencies of the drilled structure with empty holes")
-    p.add_argument("--structure", default="beam")
+    p.add_argument("--structure", default="beam", help="beam (the paper's test beam) or plate (its test plate)")
     p.add_argument("--count", type=int, default=5, help="number of elastic modes (default 5)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_modes)

@@ -86,3 +86,16 @@ def test_damping_json_contract(capsys):
     assert [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
     for m in data["modes"]:
         assert set(m) == {"mode", "frequency_hz", "zeta"} and 0.0 < m["zeta"] < 1.0
+
+
+def test_modes_plate_json(capsys):
+    code, out, _ = run(capsys, "modes", "--structure", "plate", "--count", "8", "--json")
+    assert code == 0
+    data = json.loads(out)
+    f = data["frequencies_hz"]
+    assert data["structure"] == "plate" and len(f) == 8 and f == sorted(f)
+    # plain square plate: λ1 = 13.47 (Leissa, ν = 0.3); the drilled plate's holes shift it ~2 %
+    d = 2e11 * 0.013**3 / (12 * (1 - 0.3**2))
+    f1 = 13.47 / (2 * math.pi * 0.3**2) * math.sqrt(d / (7800 * 0.013))
+    assert abs(f[0] / f1 - 1) < 0.05
+    assert abs(f[3] / f[4] - 1) < 1e-9  # the square plate's repeated pair survives the symmetric holes
