@@ -109,10 +109,14 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     if bed is not None:
         for hole in beam.section.holes:
             check_bed_in_hole(bed, hole)
-    as_array = lambda x: None if x is None else jnp.asarray(x, jnp.float64)  # noqa: E731 (traced, not static)
-    return _assemble(beam, bed, num_modes, zeta, as_array(excitation_x), measurement_x, spheres_per_hole,
-                     as_array(restitution), as_array(contact_modulus), pressure_scale, shear_nodes,
-                     as_array(slip_rate_smoothing), as_array(contact_smoothing), as_array(gravity))
+    return _assemble(beam, bed, num_modes, zeta, _traced(excitation_x), measurement_x, spheres_per_hole,
+                     _traced(restitution), _traced(contact_modulus), pressure_scale, shear_nodes,
+                     _traced(slip_rate_smoothing), _traced(contact_smoothing), _traced(gravity))
+
+
+def _traced(x):
+    """Numbers as arrays, so ``filter_jit`` traces them instead of recompiling per value."""
+    return None if x is None else jnp.asarray(x, jnp.float64)
 
 
 @eqx.filter_jit
