@@ -89,6 +89,9 @@ def _damping(args):
         "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k])} for k in range(len(z))],
         "route": f"frf-{args.method}-{args.peak}", "material": args.material,
     }
+    from pdjax import io
+
+    out.update(io.provenance({**{k: v for k, v in vars(args).items() if k != "func"}}))
     if args.json:
         print(json.dumps(out))
         return
@@ -131,23 +134,23 @@ def _simulate(args):
           f"{kind} excitation ...", file=sys.stderr)
     r = simulate(system, force, args.duration, fs, max_steps=default_max_steps(system, args.duration),
                  progress=not args.quiet)
+    config = {"structure": args.structure, "empty": args.empty, "diameter_mm": args.diameter_mm,
+              "packing": args.packing, "material": args.material, "excitation": kind, "amplitude": args.amplitude,
+              "duration_s": args.duration, "sample_rate_hz": fs, "seed": args.seed, "num_modes": args.num_modes}
     columns = [r.ts, r.force]
     header = ["t_s", "force_N"]
     for i in range(r.displacement.shape[0]):
         header += [f"disp{i + 1}_m", f"vel{i + 1}_m_s", f"acc{i + 1}_m_s2"]
         columns += [r.displacement[i], r.velocity[i], r.acceleration[i]]
     os.makedirs(args.out, exist_ok=True)
-    io.write_csv(os.path.join(args.out, "timeseries.csv"), header, columns)
+    io.write_csv(os.path.join(args.out, "timeseries.csv"), header, columns, config)
     if kind == "impulse":  # one transient record, rectangular window (a hammer test)
         freqs, h, coh = welch_h1(r.acceleration, r.force, fs, len(r.ts), overlap=0.0, window="boxcar")
     else:
         freqs, h, coh = welch_h1(r.acceleration, r.force, fs, int(min(len(r.ts), round(fs / args.resolution_hz))))
     io.write_csv(os.path.join(args.out, "frf.csv"),
                  ["frequency_hz"] + [f"{p}{i + 1}" for i in range(h.shape[0]) for p in ("re_H", "im_H", "coh")],
-                 [freqs] + [c for i in range(h.shape[0]) for c in (h[i].real, h[i].imag, coh[i])])
-    config = {"structure": args.structure, "empty": args.empty, "diameter_mm": args.diameter_mm,
-              "packing": args.packing, "material": args.material, "excitation": kind, "amplitude": args.amplitude,
-              "duration_s": args.duration, "sample_rate_hz": fs, "seed": args.seed, "num_modes": args.num_modes}
+                 [freqs] + [c for i in range(h.shape[0]) for c in (h[i].real, h[i].imag, coh[i])], config)
     ledger = {k: float(v[-1]) for k, v in r.ledger.items()}
     io.write_json(os.path.join(args.out, "ledger.json"),
                   {**io.provenance(config), "energy_J": ledger, "stored_J": float(r.stored[-1]),

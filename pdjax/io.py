@@ -49,9 +49,15 @@ def write_json(path, obj):
     write_text(path, json.dumps(obj, indent=1, default=_jsonable) + "\n")
 
 
-def write_csv(path, header, columns):
-    """Write equal-length ``columns`` (sequence of 1-D arrays) under ``header``."""
+def write_csv(path, header, columns, config=None):
+    """Write equal-length ``columns`` (sequence of 1-D arrays) under ``header``.
+
+    With ``config``, a first comment line ``# {provenance JSON}`` records the pdjax version,
+    the configuration and its hash (read with ``comment="#"`` in pandas or numpy).
+    """
     buf = io.StringIO()
+    if config is not None:
+        buf.write("# " + json.dumps(provenance(config), sort_keys=True) + "\n")
     writer = csv.writer(buf)
     writer.writerow(header)
     for row in zip(*[np.asarray(c) for c in columns]):

@@ -72,6 +72,9 @@ def test_simulate_writes_files(capsys, tmp_path):
     assert ledger["config"]["excitation"] == "impulse" and len(ledger["config_hash"]) == 16
     assert abs(ledger["max_ledger_residual"]) < 5e-3
     assert not list(out.glob(".tmp-*")), "temporary files left behind"
+    for name in ("timeseries.csv", "frf.csv"):  # every result file carries the provenance
+        first = (out / name).read_text().splitlines()[0]
+        assert first.startswith("# ") and json.loads(first[2:])["config_hash"] == ledger["config_hash"]
 
 
 @pytest.mark.slow
@@ -84,6 +87,7 @@ def test_damping_json_contract(capsys):
     assert data["diameter_mm"] == 0.5 and data["packing"] == 0.9
     assert abs(data["particle_mass_kg"] - 0.9 * 0.4321) < 1e-3
     assert [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
+    assert data["pdjax_version"] and data["config"]["packing"] == 0.9 and len(data["config_hash"]) == 16
     for m in data["modes"]:
         assert set(m) == {"mode", "frequency_hz", "zeta"} and 0.0 < m["zeta"] < 1.0
 
