@@ -26,8 +26,8 @@ def _concrete(x):
 
 
 def _range_text(lo, hi, lo_open, hi_open):
-    left = "(" if lo_open else "["
-    right = ")" if hi_open else "]"
+    left = "(" if lo_open or lo == -math.inf else "["
+    right = ")" if hi_open or hi == math.inf else "]"
     lo_s = "-inf" if lo == -math.inf else f"{lo:.4g}"
     hi_s = "inf" if hi == math.inf else f"{hi:.4g}"
     return f"{left}{lo_s}, {hi_s}{right}"

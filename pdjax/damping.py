@@ -51,6 +51,8 @@ def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resol
     """
     if method not in ("periodic", "random"):
         raise ValueError(f"method = {method!r} is not one of 'periodic', 'random'")
+    if peak not in ("fit", "lines"):
+        raise ValueError(f"peak = {peak!r} is not one of 'fit', 'lines'")
     segment_s = 1.0 / resolution_hz
     periodic = method == "periodic"
     record = segment_s * (averages if periodic else (averages + 1) / 2.0)
@@ -67,8 +69,6 @@ def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resol
                              window="boxcar" if periodic else "hann")
     f_guess = np.asarray(sys.omega)[2:2 + modes] / (2.0 * math.pi)
     lo, hi = mode_bands(f_guess)
-    if peak not in ("fit", "lines"):
-        raise ValueError(f"peak = {peak!r} is not one of 'fit', 'lines'")
     extract = half_power_fit if peak == "fit" else half_power
     results = [extract(freqs, h, a, b) for a, b in zip(lo, hi)]
     return DampingEstimate(jnp.stack([r[0] for r in results]), jnp.stack([r[1] for r in results]), freqs, h, coh,

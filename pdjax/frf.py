@@ -11,6 +11,16 @@ import jax.numpy as jnp
 from pdjax._validate import check_range
 
 
+_POWERS = {"displacement": 0, "velocity": 1, "acceleration": 2}
+
+
+def _power(kind):
+    """Power of iω between the FRF ``kind`` and the receptance."""
+    if kind not in _POWERS:
+        raise ValueError(f"kind = {kind!r} is not one of 'displacement', 'velocity', 'acceleration'")
+    return _POWERS[kind]
+
+
 def _frames(x, segment, step):
     count = (x.shape[-1] - segment) // step + 1
     index = jnp.arange(segment)[None, :] + step * jnp.arange(count)[:, None]
@@ -27,8 +37,9 @@ def welch_h1(response, force, sample_rate, segment_length, overlap=0.5, window="
     in Hz, the complex FRF (response unit per N) and the ordinary coherence γ².
     """
     segment = int(segment_length)
-    if segment > force.shape[-1]:
-        raise ValueError(f"segment_length = {segment} samples exceeds the record length {force.shape[-1]}")
+    if not 2 <= segment <= force.shape[-1]:
+        raise ValueError(f"segment_length = {segment} samples is outside the allowed range "
+                         f"[2, {force.shape[-1]}] samples (the record length)")
     step = max(1, int(round(segment * (1.0 - overlap))))
     if window == "hann":
         window = 0.5 - 0.5 * jnp.cos(2.0 * math.pi * jnp.arange(segment) / segment)
@@ -55,8 +66,7 @@ def modal_frf(freqs, omega, zeta, phi_out, phi_in, kind="acceleration"):
     """
     w = 2.0 * math.pi * jnp.asarray(freqs)[..., None]
     receptance = jnp.sum(phi_out * phi_in / (omega**2 - w**2 + 2j * zeta * omega * w), axis=-1)
-    power = {"displacement": 0, "velocity": 1, "acceleration": 2}[kind]
-    return receptance * (1j * w[..., 0]) ** power
+    return receptance * (1j * w[..., 0]) ** _power(kind)
 
 
 def half_power(freqs, frf, f_lo, f_hi):
@@ -99,9 +109,11 @@ def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
     giving f_n and ζ of the fitted resonance, whose half-power bandwidth is 2ζf_n. Robust to
     the line-to-line scatter a non-linear (impacting) response puts in an H1 estimate, where
     line crossings (``half_power``) pick noise dips. ``kind`` says what ``frf`` is
-    (accelerance and mobility are divided by (2πf)² or 2πf first). **Returns** ``(f_n, zeta)``.
+    (accelerance and mobility are divided by (2πf)² or 2πf first). **Returns** ``(f_n, zeta)``;
+    NaN where the fitted quadratic has no real resonance (a·c < 0: the band is dominated by
+    neighbouring modes), which callers must check with ``jnp.isfinite``.
     """
-    power = {"displacement": 0, "velocity": 1, "acceleration": 2}[kind]
+    power = _power(kind)
     w = 2.0 * math.pi * freqs
     receptance = jnp.abs(frf) / jnp.where(w > 0, w, 1.0) ** power
     band = (freqs >= f_lo) & (freqs <= f_hi)

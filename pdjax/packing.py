@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from pdjax._smooth import safe_sqrt, smoothstep
-from pdjax._validate import check_range, warn_if
+from pdjax._validate import _concrete, check_range, warn_if
 from pdjax.material import DIAMETER_RANGE, PRESSURE_COEFFICIENT, WALL_FRICTION, Material, internal_friction
 
 #: Filling ratios of the two regular layer packings (Fig. 4) and after settling (Section 3.3).
@@ -49,7 +49,11 @@ class Hole(eqx.Module):
         self.fill_end = check_range(fill_end, "fill_end", 0.0, unit="m")
         check_range(self.fill_end - self.fill_start, "fill extent (fill_end - fill_start)", 0.0,
                     lo_open=True, unit="m")
-        check_range(self.length - self.fill_end, "hole length - fill_end", 0.0, unit="m")
+        length = _concrete(self.length)
+        if length is not None and length.ndim == 0:  # concrete: name the value the user gave
+            check_range(self.fill_end, "fill_end", 0.0, float(length), unit="m")
+        else:
+            check_range(self.length - self.fill_end, "hole length - fill_end", 0.0, unit="m")
         self.offset = jnp.asarray(offset, jnp.float64)
         self.lateral = jnp.asarray(lateral, jnp.float64)
 

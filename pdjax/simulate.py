@@ -285,6 +285,7 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
     """
     duration = float(duration)
     check_range(duration, "duration", 0.0, lo_open=True, unit="s")
+    check_range(sample_rate, "sample_rate", 0.0, lo_open=True, unit="Hz")
     if max_steps is None:
         max_steps = default_max_steps(sys, duration)
     n_samples = int(math.floor(duration * sample_rate * (1 + 1e-12))) + 1
@@ -340,6 +341,8 @@ def simulate_batch(systems: ModalSystem, force, duration, sample_rate=16384.0, r
     shared; by default it is sized for the most demanding member.
     """
     duration = float(duration)
+    check_range(duration, "duration", 0.0, lo_open=True, unit="s")
+    check_range(sample_rate, "sample_rate", 0.0, lo_open=True, unit="Hz")
     if max_steps is None:
         count = systems.omega.shape[0]
         max_steps = max(default_max_steps(jax.tree.map(lambda x: x[i], systems), duration) for i in range(count))

@@ -322,8 +322,8 @@ def test_fill_end_beyond_length():
     with pytest.raises(PdjaxInputError) as info:
         Hole(6e-3, 0.5, fill_end=0.6)
     msg = _message(info)
-    # the check is on the difference length - fill_end, so that is the value shown
-    assert "fill_end" in msg and "-0.1 m" in msg and "[0, inf" in msg
+    # concrete input: the message shows the value given and the hole's length as the bound
+    assert "fill_end = 0.6 m" in msg and "[0, 0.5] m" in msg
 
 
 def test_empty_fill_extent():
