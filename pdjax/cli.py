@@ -130,10 +130,11 @@ def _simulate(args):
     else:
         force = excitation.Impulse(args.amplitude, width=4.0 / args.sample_rate)  # resolved by the samples
     fs = args.sample_rate
-    print(f"simulating {args.duration} s of the paper's beam ({'empty' if bed is None else 'filled'}), "
-          f"{kind} excitation ...", file=sys.stderr)
-    r = simulate(system, force, args.duration, fs, max_steps=default_max_steps(system, args.duration),
-                 progress=not args.quiet)
+    if not args.quiet:
+        print(f"simulating {args.duration} s of the paper's beam ({'empty' if bed is None else 'filled'}), "
+              f"{kind} excitation ...", file=sys.stderr)
+    max_steps = args.max_steps or default_max_steps(system, args.duration)
+    r = simulate(system, force, args.duration, fs, max_steps=max_steps, progress=not args.quiet)
     config = {"structure": args.structure, "empty": args.empty, "diameter_mm": args.diameter_mm,
               "packing": args.packing, "material": args.material, "excitation": kind, "amplitude": args.amplitude,
               "duration_s": args.duration, "sample_rate_hz": fs, "seed": args.seed, "num_modes": args.num_modes}
@@ -196,6 +197,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _model_args(p):
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="TOML file of option values (keys as the long options, with _ for -); flags override it")
     p.add_argument("--structure", default="beam", help="beam (the paper's test beam)")
     p.add_argument("--diameter-mm", type=float, default=0.5, help="particle diameter, mm (default 0.5)")
     p.add_argument("--packing", type=float, default=1.0, help="volumetric packing ratio Θ in (0, 1] (default 1)")
@@ -236,7 +239,9 @@ def build_parser():
     p.add_argument("--sample-rate", type=float, default=16384.0, help="output sample rate, Hz")
     p.add_argument("--resolution-hz", type=float, default=4.0, help="FRF line spacing, Hz (default 4)")
     p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
-    p.add_argument("--quiet", action="store_true", help="no progress meter")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="solver step budget (default: 100 steps per period of the fastest mode or contact)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_simulate)
 
     p = sub.add_parser("modes", help="natural frequencies of the drilled structure with empty holes")
@@ -247,8 +252,51 @@ def build_parser():
     return parser
 
 
+def _apply_config(parser, argv):
+    """Load ``--config FILE.toml`` (if given) as defaults of the chosen subcommand.
+
+    Errors name the file and the key (or the line and column, for malformed TOML).
+    """
+    import tomllib
+
+    if "--config" not in argv or argv.index("--config") + 1 >= len(argv) or not argv:
+        return
+    path = argv[argv.index("--config") + 1]
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices.get(argv[0])
+    if sub is None:
+        return
+    try:
+        with open(path, "rb") as f:
+            table = tomllib.load(f)
+    except OSError as exc:
+        raise ValueError(f"config {path}: cannot read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"config {path}: malformed TOML: {exc}") from None
+    actions = {a.dest: a for a in sub._actions if a.dest not in ("help", "config", "func")}
+    values = {}
+    for key, value in table.items():
+        if key not in actions:
+            raise ValueError(f"config {path}: unknown key {key!r} (allowed: {', '.join(sorted(actions))})")
+        action = actions[key]
+        kind = action.type or (bool if isinstance(action, argparse._StoreTrueAction) else str)
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+            raise ValueError(f"config {path}: key {key!r} must be {kind.__name__}, got {value!r}")
+        if action.choices is not None and value not in action.choices:
+            raise ValueError(f"config {path}: key {key!r} = {value!r} is not one of {sorted(action.choices)}")
+        values[key] = value
+    sub.set_defaults(**values)
+
+
 def main(argv=None):
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        _apply_config(parser, argv)
+    except ValueError as exc:
+        print(f"pdjax {argv[0]}: error: {exc}", file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
@@ -258,6 +306,9 @@ def main(argv=None):
     except Exception as exc:  # one line, no traceback
         text = str(exc).strip()
         message = _first_meaningful_line(text) if text else type(exc).__name__
+        if message.startswith("simulation") and hasattr(args, "packing"):  # name the failing configuration
+            message += (f" [configuration: structure={args.structure}, material={args.material}, "
+                        f"diameter_mm={args.diameter_mm}, packing={args.packing}]")
         print(f"pdjax {args.command}: error: {message}", file=sys.stderr)
         return 2
     return 0

@@ -103,3 +103,38 @@ def test_modes_plate_json(capsys):
     f1 = 13.47 / (2 * math.pi * 0.3**2) * math.sqrt(d / (7800 * 0.013))
     assert abs(f[0] / f1 - 1) < 0.05
     assert abs(f[3] / f[4] - 1) < 1e-9  # the square plate's repeated pair survives the symmetric holes
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("diameter_mm = 0.3\npakcing = 0.9\n", "unknown key 'pakcing'"),
+    ('diameter_mm = "big"\n', "key 'diameter_mm' must be float"),
+    ("diameter_mm = \npacking = 1\n", "malformed TOML: Invalid value (at line 1"),
+    ('method = "chirp"\n', "key 'method' = 'chirp' is not one of"),
+])
+def test_bad_config_names_key_or_line(capsys, tmp_path, text, needle):
+    path = tmp_path / "run.toml"
+    path.write_text(text)
+    code, out, err = run(capsys, "damping", "--config", str(path), "--json")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert needle in err and str(path) in err
+
+
+def test_config_sets_defaults_and_flags_override(capsys, tmp_path):
+    path = tmp_path / "run.toml"
+    out = tmp_path / "run"
+    path.write_text(f'empty = true\nnum_modes = 2\nexcitation = "impulse"\nduration = 0.5\nquiet = true\n'
+                    f'out = "{out}"\n')
+    code, _, _ = run(capsys, "simulate", "--config", str(path), "--duration", "0.02")
+    assert code == 0
+    config = json.loads((out / "ledger.json").read_text())["config"]
+    assert config["excitation"] == "impulse" and config["num_modes"] == 2 and config["empty"] is True
+    assert config["duration_s"] == 0.02  # the flag wins over the file
+
+
+def test_solver_failure_is_one_line_naming_the_configuration(capsys, tmp_path):
+    code, _, err = run(capsys, "simulate", "--diameter-mm", "0.5", "--packing", "0.9", "--num-modes", "2",
+                       "--duration", "0.01", "--max-steps", "20", "--quiet", "--out", str(tmp_path / "x"))
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "max_steps=20" in err and "pass a larger max_steps" in err
+    assert "diameter_mm=0.5, packing=0.9" in err
+    assert not (tmp_path / "x").exists() or not any((tmp_path / "x").iterdir())  # nothing half-written
