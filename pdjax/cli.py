@@ -70,32 +70,40 @@ def _particle_mass(bed):
 def _damping(args):
     import numpy as np
 
-    from pdjax.damping import frf_damping
+    from pdjax import io
 
     bed = _bed(args)
     system = _beam_system(args, bed)
-    if not args.json:
-        print(f"simulating the paper's beam, {args.diameter_mm} mm {args.material}, packing {args.packing}: "
-              f"{args.method} excitation, {args.averages} averages at {args.resolution_hz} Hz ...", file=sys.stderr)
-    est = frf_damping(system, modes=5, resolution_hz=args.resolution_hz, averages=args.averages, method=args.method,
-                      peak=args.peak, seed=args.seed)
-    f, z = np.asarray(est.frequency_hz), np.asarray(est.zeta)
+    if args.route == "linear":
+        from pdjax.linear import linear_damping
+
+        f, z = (np.asarray(a) for a in linear_damping(system, modes=5))
+        route = "linear"
+    else:
+        from pdjax.damping import frf_damping
+
+        if not args.json:
+            print(f"simulating the paper's beam, {args.diameter_mm} mm {args.material}, packing {args.packing}: "
+                  f"{args.method} excitation, {args.averages} averages at {args.resolution_hz} Hz ...",
+                  file=sys.stderr)
+        est = frf_damping(system, modes=5, resolution_hz=args.resolution_hz, averages=args.averages,
+                          method=args.method, peak=args.peak, seed=args.seed)
+        f, z = np.asarray(est.frequency_hz), np.asarray(est.zeta)
+        route = f"frf-{args.method}-{args.peak}"
     if not np.all(np.isfinite(z)):
         bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
-        raise RuntimeError(f"no half-power crossing found for modes {bad}: refine --resolution-hz")
+        raise RuntimeError(f"no resonance found for modes {bad}: refine --resolution-hz")
     out = {
         "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
         "particle_mass_kg": _particle_mass(bed),
         "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k])} for k in range(len(z))],
-        "route": f"frf-{args.method}-{args.peak}", "material": args.material,
+        "route": route, "material": args.material,
     }
-    from pdjax import io
-
-    out.update(io.provenance({**{k: v for k, v in vars(args).items() if k != "func"}}))
+    out.update(io.provenance({k: v for k, v in vars(args).items() if k != "func"}))
     if args.json:
         print(json.dumps(out))
         return
-    print(f"particle mass {out['particle_mass_kg'] * 1e3:.1f} g")
+    print(f"particle mass {out['particle_mass_kg'] * 1e3:.1f} g ({route} route)")
     print(f"{'mode':>4} {'f (Hz)':>9} {'zeta':>9}")
     for m in out["modes"]:
         print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {m['zeta']:9.5f}")
@@ -218,6 +226,8 @@ def build_parser():
 
     p = sub.add_parser("damping", help="modal damping ratios of the paper's beam (simulated H1 + half-power)")
     _model_args(p)
+    p.add_argument("--route", choices=("frf", "linear"), default="frf",
+                   help="frf: simulate the test (default); linear: linearised frequency-domain model (seconds)")
     p.add_argument("--resolution-hz", type=float, default=1.0, help="FRF line spacing, Hz (default 1)")
     p.add_argument("--averages", type=int, default=2, help="FRF averages (default 2)")
     p.add_argument("--method", choices=("periodic", "random"), default="periodic",

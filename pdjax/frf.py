@@ -105,7 +105,8 @@ def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
 
     For one mode the inverse squared receptance is a quadratic in f²:
     1/|H_x|² ∝ f⁴ − 2f_n²(1 − 2ζ²) f² + f_n⁴. It is fitted by weighted linear least squares
-    (weights |H_x|⁴, so every line counts alike) to the lines within ``level`` of the peak,
+    (weights |H_x|⁴, so every line counts alike) to the lines within ``level`` of the peak
+    (at least the five lines around it),
     giving f_n and ζ of the fitted resonance, whose half-power bandwidth is 2ζf_n. Robust to
     the line-to-line scatter a non-linear (impacting) response puts in an H1 estimate, where
     line crossings (``half_power``) pick noise dips. ``kind`` says what ``frf`` is
@@ -117,8 +118,12 @@ def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
     w = 2.0 * math.pi * freqs
     receptance = jnp.abs(frf) / jnp.where(w > 0, w, 1.0) ** power
     band = (freqs >= f_lo) & (freqs <= f_hi)
-    peak = jnp.max(jnp.where(band, receptance, 0.0))
-    use = band & (receptance >= level * peak)
+    p = jnp.argmax(jnp.where(band, receptance, 0.0))
+    peak = receptance[p]
+    # lines above `level` of the peak, and never fewer than the five around it (a sharp
+    # peak may have a single line above half power)
+    near = jnp.abs(jnp.arange(freqs.shape[0]) - p) <= 2
+    use = band & ((receptance >= level * peak) | near)
     x = (freqs / jnp.where(band, freqs, 1.0).max()) ** 2  # scaled f², conditioning
     y = 1.0 / jnp.where(use, receptance, 1.0) ** 2 * peak**2
     weight = jnp.where(use, (receptance / peak) ** 4, 0.0)

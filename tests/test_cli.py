@@ -138,3 +138,11 @@ def test_solver_failure_is_one_line_naming_the_configuration(capsys, tmp_path):
     assert "max_steps=20" in err and "pass a larger max_steps" in err
     assert "diameter_mm=0.5, packing=0.9" in err
     assert not (tmp_path / "x").exists() or not any((tmp_path / "x").iterdir())  # nothing half-written
+
+
+def test_damping_linear_route_json(capsys):
+    code, out, _ = run(capsys, "damping", "--route", "linear", "--diameter-mm", "0.3", "--packing", "0.5", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["route"] == "linear" and [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
+    assert all(0.0 < m["zeta"] < 1.0 for m in data["modes"])
