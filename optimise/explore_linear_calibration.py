@@ -9,10 +9,10 @@ with optax (Adam on the mean squared log10 error):
 * ``log_pressure``: ln of the granular pressure scale on the shear friction.
 
 Measured here (docs/MODEL.md §12): after 60 Adam steps (lr 0.05, ~5 min on 2 cores),
-E* = 5.0e11 Pa at 0.3 mm, exponent −1.48, e = 0.61, pressure scale 6.1; metric 0.166 on the
-0.1 mm rows (paper 0.200) and 0.275 on the 0.5 mm rows (paper 0.095). The time-domain model
-at the same parameters differs from the linearised one by up to ×2.5, so this is a
-direction for the calibration issue, not its answer. Run:
+E* = 5.0e11 Pa at 0.3 mm, exponent −1.48, e = 0.235, pressure scale 11.1; metric 0.168 on
+the 0.1 mm rows (paper 0.200) and 0.265 on the 0.5 mm rows (paper 0.095). The time-domain
+model at the same parameters agrees within 45 % at full packing but not with a gap, so
+this is a direction for the calibration issue, not its answer. Run:
 ``python optimise/explore_linear_calibration.py [steps]``.
 """
 
