@@ -18,7 +18,7 @@ import math
 import jax.numpy as jnp
 
 from pdjax.beam import Beam, free_free_shapes
-from pdjax.impact import damping_coefficient, equivalent_spheres
+from pdjax.impact import damping_coefficient, equivalent_spheres, resting_contact
 from pdjax.packing import ParticleBed, particle_mass
 from pdjax.pressure import GRAVITY
 from pdjax.shear import loss_factor, shear_energy_per_cycle
@@ -61,9 +61,7 @@ def audit(beam: Beam, bed: ParticleBed, zeta_measured, excitation_x=0.01, modes=
     zeta_spheres = jnp.zeros(modes)
     for h in holes:
         sp = equivalent_spheres(bed, h, beam.material, spheres_per_hole, restitution, contact_modulus)
-        delta0 = (sp.mass * GRAVITY / sp.stiffness) ** (2.0 / 3.0)
-        k_lin = 1.5 * sp.stiffness * jnp.sqrt(delta0)
-        c = damping_coefficient(sp.restitution) * jnp.sqrt(sp.mass * sp.stiffness) * delta0**0.25
+        _, k_lin, c = resting_contact(sp.mass, sp.stiffness, damping_coefficient(sp.restitution), GRAVITY)
         w = omega[:, None]
         m_dyn = sp.mass * (k_lin + 1j * w * c) / (k_lin - sp.mass * w**2 + 1j * w * c)
         phi_j = free_free_shapes(sp.positions, length, modes)[0] * norm

@@ -110,6 +110,17 @@ def contact_force(penetration, rate, stiffness, mass, restitution, smoothing=CON
     return damped_contact_force(penetration, rate, stiffness, mass, damping_coefficient(restitution), smoothing)
 
 
+def resting_contact(mass, stiffness, alpha, gravity):
+    """A sphere resting on its Hertz contact under its weight, linearised for small motion.
+
+    **Returns** ``(penetration, stiffness, damping)``: δ₀ = (mg/k)^{2/3} (m), the tangent
+    stiffness 1.5 k δ₀^{1/2} (N/m) and the Tsuji damping α√(mk) δ₀^{1/4} (N·s/m).
+    """
+    penetration = (mass * gravity / stiffness) ** (2.0 / 3.0)
+    return (penetration, 1.5 * stiffness * jnp.sqrt(penetration),
+            alpha * jnp.sqrt(mass * stiffness) * penetration**0.25)
+
+
 class EquivalentSpheres(eqx.Module):
     """The paper's single row of larger spheres standing in for one hole's bed (Fig. 10).
 

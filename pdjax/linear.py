@@ -22,15 +22,14 @@ import numpy as np
 
 from pdjax.damping import mode_bands
 from pdjax.frf import half_power_fit
+from pdjax.impact import resting_contact
 from pdjax.simulate import ModalSystem
 
 
 def _matrices(sys: ModalSystem):
     """Mass, stiffness and (shear-free) damping matrices over [modes, spheres]."""
     n, j = sys.num_modes, sys.num_spheres
-    delta0 = sys.static_penetration()
-    k = 1.5 * sys.sphere_stiffness * jnp.sqrt(delta0)
-    c = sys.sphere_alpha * jnp.sqrt(sys.sphere_mass * sys.sphere_stiffness) * delta0**0.25
+    _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
     phi = sys.phi_spheres
 
     def coupling(g):

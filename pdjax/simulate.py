@@ -26,7 +26,7 @@ from jaxtyping import Array, Float
 
 from pdjax._validate import check_range
 from pdjax.beam import EMPTY_BEAM_DAMPING, Beam, free_free_shapes
-from pdjax.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, wall_contacts
+from pdjax.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, resting_contact, wall_contacts
 from pdjax.packing import ParticleBed, check_bed_in_hole, layer_spacing
 from pdjax.pressure import GRAVITY
 from pdjax.shear import fill_quadrature, relative_slope, shear_force_per_length, shear_traction
@@ -68,7 +68,7 @@ class ModalSystem(eqx.Module):
 
     def static_penetration(self):
         """Gravity penetration of each resting sphere, (m g / k)^{2/3}, m."""
-        return (self.sphere_mass * self.gravity / self.sphere_stiffness) ** (2.0 / 3.0)
+        return resting_contact(self.sphere_mass, self.sphere_stiffness, self.sphere_alpha, self.gravity)[0]
 
 
 def _rigid_and_bending(x, length, mass, count):
@@ -264,9 +264,8 @@ def default_max_steps(sys: ModalSystem, duration):
                          "inputs gives the default)") from None
     f_max = omega.max() / (2.0 * math.pi)
     if sys.sphere_mass.shape[0]:
-        m, k = np.asarray(sys.sphere_mass), np.asarray(sys.sphere_stiffness)
-        k_lin = 1.5 * k * np.sqrt(np.asarray(sys.static_penetration()))
-        f_max = max(f_max, float(np.max(np.sqrt(k_lin / m))) / (2.0 * math.pi))
+        k_lin = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)[1]
+        f_max = max(f_max, float(np.max(np.sqrt(np.asarray(k_lin / sys.sphere_mass)))) / (2.0 * math.pi))
     return int(100 * float(duration) * f_max) + 1000
 
 
