@@ -5,7 +5,6 @@ paper's; elastic constants are handbook values (see docs/MODEL.md, "Materials").
 """
 
 import equinox as eqx
-import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from pdjax._validate import check_range

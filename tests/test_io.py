@@ -2,7 +2,6 @@
 new one, never a torn one."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
