@@ -4,6 +4,7 @@ import argparse
 import json
 import sys
 
+
 def _audit(args):
     import numpy as np
 
@@ -119,10 +120,9 @@ def _simulate(args):
     import numpy as np
 
     from pdjax import excitation, io
+    from pdjax._validate import check_range
     from pdjax.frf import welch_h1
     from pdjax.simulate import default_max_steps, simulate
-
-    from pdjax._validate import check_range
 
     check_range(args.duration, "duration", 0.0, lo_open=True, unit="s")
     bed = None if args.empty else _bed(args)
@@ -269,7 +269,7 @@ def _apply_config(parser, argv):
     """
     import tomllib
 
-    if "--config" not in argv or argv.index("--config") + 1 >= len(argv) or not argv:
+    if "--config" not in argv or argv.index("--config") + 1 >= len(argv):
         return
     path = argv[argv.index("--config") + 1]
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices.get(argv[0])
