@@ -166,7 +166,9 @@ def _simulate(args):
                    "max_ledger_residual": float(np.max(np.abs(r.ledger_residual()))),
                    "num_steps": int(r.num_steps)})
     fig, ax = plt.subplots(figsize=(8, 4))
-    band = freqs > 50
+    lo, hi = {"random": (50.0, args.band_hz), "sweep": sorted((args.frequency_hz, args.f1_hz))}.get(kind,
+                                                                                                (50.0, fs / 2))
+    band = (freqs >= max(lo, 50.0)) & (freqs <= hi)  # only where the force has energy
     for i in range(h.shape[0]):
         ax.semilogy(freqs[band], np.abs(h[i][band]), lw=0.8, label=f"point #{i + 1}")
     ax.set_xlabel("frequency (Hz)")
