@@ -13,6 +13,8 @@ g = δ̃/(δ̃ + w) keeps the damping term from acting ahead of contact (``conta
 """
 
 
+import functools
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -28,8 +30,9 @@ from pdjax.packing import Hole, ParticleBed, fill_height, particle_mass
 CONTACT_SMOOTHING = 1e-11
 
 
+@functools.cache
 def _restitution_table(num=80):
-    """e(α) for the dimensionless Tsuji impact, by RK4 (numpy, run once at import)."""
+    """e(α) for the dimensionless Tsuji impact, by RK4 (numpy; ~1 s, run once on first use)."""
     alpha = np.concatenate([[0.0], np.geomspace(1e-3, 3.0, num - 1)])
     dt = 2e-4
     x = np.zeros_like(alpha)
@@ -56,14 +59,12 @@ def _restitution_table(num=80):
     return alpha, e
 
 
-_ALPHA, _E = _restitution_table()
-
-
 def damping_coefficient(restitution):
     """Tsuji damping factor α(e) giving restitution e (dimensionless), e ∈ [e_min, 1]."""
-    e = check_range(restitution, "restitution e", float(_E.min()), 1.0)
-    # _E decreases with _ALPHA; interpolate on the increasing reversed table.
-    return jnp.interp(e, jnp.asarray(_E[::-1]), jnp.asarray(_ALPHA[::-1]))
+    alpha, table = _restitution_table()
+    e = check_range(restitution, "restitution e", float(table.min()), 1.0)
+    # e decreases with α; interpolate on the increasing reversed table.
+    return jnp.interp(e, jnp.asarray(table[::-1]), jnp.asarray(alpha[::-1]))
 
 
 def effective_modulus(a: Material, b: Material):
@@ -177,7 +178,7 @@ def equivalent_spheres(bed: ParticleBed, hole: Hole, wall: Material, count: int 
         diameter=height,
         gap=2.0 * hole.radius - height,
         stiffness=hertz_stiffness(modulus, 0.5 * height),
-        restitution=check_range(restitution, "restitution e", float(_E.min()), 1.0),
+        restitution=check_range(restitution, "restitution e", float(_restitution_table()[1].min()), 1.0),
         smoothing=check_range(smoothing, "contact smoothing", 0.0, lo_open=True, unit="m"),
     )
 
