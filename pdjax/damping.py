@@ -3,7 +3,6 @@ the specimen: band-limited random force, H1 accelerance at a measurement point, 
 bandwidth of each resonance (Section 7.1).
 """
 
-import math
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -67,8 +66,7 @@ def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resol
     freqs, h, coh = welch_h1(response.acceleration[measurement, start:stop], response.force[start:stop],
                              sample_rate, seg, overlap=0.0 if periodic else 0.5,
                              window="boxcar" if periodic else "hann")
-    f_guess = np.asarray(sys.omega)[2:2 + modes] / (2.0 * math.pi)
-    lo, hi = mode_bands(f_guess)
+    lo, hi = mode_bands(sys.elastic_frequencies_hz(modes))
     extract = half_power_fit if peak == "fit" else half_power
     results = [extract(freqs, h, a, b) for a, b in zip(lo, hi)]
     return DampingEstimate(jnp.stack([r[0] for r in results]), jnp.stack([r[1] for r in results]), freqs, h, coh,

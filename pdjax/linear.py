@@ -18,7 +18,6 @@ every parameter and ~100× cheaper than a simulation. Damping follows from
 import math
 
 import jax.numpy as jnp
-import numpy as np
 
 from pdjax.damping import mode_bands
 from pdjax.frf import half_power_fit
@@ -81,7 +80,7 @@ def linear_damping(sys: ModalSystem, modes=5, resolution_hz=0.5, measurement=0, 
     """
     bands = kwargs.pop("bands", None)
     if bands is None:
-        bands = mode_bands(np.asarray(sys.omega)[2:2 + modes] / (2.0 * math.pi))
+        bands = mode_bands(sys.elastic_frequencies_hz(modes))
     lo, hi = bands
     freqs = jnp.arange(0.5 * float(lo[0]), float(hi[-1]), resolution_hz)
     frf = linear_frf(sys, freqs, **kwargs)[measurement]

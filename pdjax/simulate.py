@@ -66,6 +66,10 @@ class ModalSystem(eqx.Module):
     def num_spheres(self):
         return self.sphere_mass.shape[0]
 
+    def elastic_frequencies_hz(self, count):
+        """Natural frequencies of the first ``count`` elastic modes (after the two rigid), Hz."""
+        return np.asarray(self.omega)[2:2 + count] / (2.0 * math.pi)
+
     def static_penetration(self):
         """Gravity penetration of each resting sphere, (m g / k)^{2/3}, m."""
         return resting_contact(self.sphere_mass, self.sphere_stiffness, self.sphere_alpha, self.gravity)[0]
