@@ -8,6 +8,7 @@ import math
 
 import jax.numpy as jnp
 
+from pdjax._smooth import safe_sqrt
 from pdjax._validate import check_range
 
 
@@ -126,12 +127,12 @@ def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
     use = band & ((receptance >= level * peak) | near)
     x = (freqs / jnp.where(band, freqs, 1.0).max()) ** 2  # scaled f², conditioning
     y = 1.0 / jnp.where(use, receptance, 1.0) ** 2 * peak**2
-    weight = jnp.where(use, (receptance / peak) ** 4, 0.0)
-    basis = jnp.stack([x**2, x, jnp.ones_like(x)], axis=-1) * jnp.sqrt(weight)[:, None]
-    a, b, c = jnp.linalg.lstsq(basis, y * jnp.sqrt(weight))[0]
+    root_weight = jnp.where(use, (receptance / peak) ** 2, 0.0)  # √(weights), no √0 in the tangent
+    basis = jnp.stack([x**2, x, jnp.ones_like(x)], axis=-1) * root_weight[:, None]
+    a, b, c = jnp.linalg.lstsq(basis, y * root_weight)[0]
     fn2 = jnp.sqrt(c / a)
     one_minus = -b / (2.0 * jnp.sqrt(a * c))
-    zeta = jnp.sqrt(jnp.maximum(0.5 * (1.0 - one_minus), 0.0))
+    zeta = safe_sqrt(0.5 * (1.0 - one_minus))
     scale = jnp.where(band, freqs, 1.0).max()
     return scale * jnp.sqrt(fn2), zeta
 
