@@ -14,6 +14,7 @@ g = δ̃/(δ̃ + w) keeps the damping term from acting ahead of contact (``conta
 
 
 import functools
+import math
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -23,7 +24,7 @@ from jaxtyping import Array, Float
 from pdjax._smooth import safe_pow, softplus
 from pdjax._validate import check_range
 from pdjax.material import Material
-from pdjax.packing import Hole, ParticleBed, fill_height, particle_mass
+from pdjax.packing import Hole, ParticleBed, chord_width, fill_height, particle_mass
 
 #: Default contact smoothing length, m: well below the ~1e-8 m vibration amplitudes and
 #: Hertz penetrations of the paper's beam (docs/MODEL.md).
@@ -129,7 +130,8 @@ class EquivalentSpheres(eqx.Module):
     equal to the bed's fill height H, resting on the hole's bottom line at ``positions``
     (centres of equal parts of the filled extent, m), with a vertical ``gap`` 2R − H to the
     top of the hole (zero at full packing). They move across the hole only and meet the
-    wall with ``stiffness`` (Hertz, from ``modulus``) and ``restitution``.
+    wall with ``stiffness`` (the n particle–wall Hertz contacts each sphere stands for, in
+    parallel: ``wall_contact_count``) and ``restitution``.
     """
 
     positions: Float[Array, " n"]
@@ -160,24 +162,41 @@ def wall_contacts(u, v, gap, stiffness, damping, smoothing):
     return total_b, elastic_b, total_t, elastic_t
 
 
+def wall_contact_count(bed: ParticleBed, hole: Hole, count: int):
+    """Particle–wall contacts carried by one of ``count`` equivalent spheres (dimensionless).
+
+    The bed wets the arc R·α of the wall (α the filled segment's central angle) over
+    ``fill_length``/count; particles of diameter d cover that area at the bed's solid
+    fraction ψ: n = ψ R α ℓ / (count π d²/4). With each contact Hertzian (k_c ∝ E*√d) the
+    sphere's stiffness n k_c scales as d^{-3/2} (docs/MODEL.md, "Bed contact stiffness").
+    """
+    height = fill_height(bed.packing, hole.radius)
+    # α/2 = atan2(b/2, R − H): finite derivatives at Θ → 1 where acos(1 − H/R) has none.
+    half_angle = jnp.arctan2(0.5 * chord_width(height, hole.radius), hole.radius - height)
+    area = hole.radius * 2.0 * half_angle * hole.fill_length / count
+    return bed.filling_ratio * area / (0.25 * math.pi * bed.diameter**2)
+
+
 def equivalent_spheres(bed: ParticleBed, hole: Hole, wall: Material, count: int = 5, restitution=0.6,
                        modulus=None, smoothing=CONTACT_SMOOTHING):
     """Build the equivalent spheres of ``bed`` in ``hole`` against a ``wall`` material.
 
     **Arguments:** ``count`` spheres per hole (static); ``restitution`` e; ``modulus`` the
-    contact modulus E* in Pa (default: Hertz value of the particle and wall materials; a
-    granular bed is far softer, see docs/MODEL.md); ``smoothing`` w in m.
+    modulus E* of the particle–wall contacts in Pa (default: Hertz value of the particle
+    and wall materials; the calibrated bed is far softer, see docs/MODEL.md); ``smoothing``
+    w in m.
     """
     height = fill_height(bed.packing, hole.radius)
     modulus = effective_modulus(bed.material, wall) if modulus is None else check_range(
         modulus, "contact modulus", 0.0, lo_open=True, unit="Pa")
     centres = (jnp.arange(count) + 0.5) / count
+    contacts = wall_contact_count(bed, hole, count)
     return EquivalentSpheres(
         positions=hole.fill_start + hole.fill_length * centres,
         mass=particle_mass(bed, hole) / count,
         diameter=height,
         gap=2.0 * hole.radius - height,
-        stiffness=hertz_stiffness(modulus, 0.5 * height),
+        stiffness=contacts * hertz_stiffness(modulus, 0.5 * bed.diameter),
         restitution=check_range(restitution, "restitution e", float(_restitution_table()[1].min()), 1.0),
         smoothing=check_range(smoothing, "contact smoothing", 0.0, lo_open=True, unit="m"),
     )

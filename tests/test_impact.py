@@ -18,6 +18,7 @@ from pdjax.impact import (
     effective_modulus,
     equivalent_spheres,
     hertz_stiffness,
+    wall_contact_count,
 )
 from pdjax.material import STEEL, TUNGSTEN_CARBIDE, Material
 from pdjax.packing import Hole, ParticleBed, fill_height, particle_mass
@@ -167,7 +168,21 @@ def test_hertz_stiffness_and_effective_modulus():
         assert float(effective_modulus(mat, mat)) == pytest.approx(e / (2 * (1 - nu**2)), rel=1e-14)
     e_star = 1.0 / ((1 - 0.22**2) / 600e9 + (1 - 0.3**2) / 2.0e11)
     assert float(effective_modulus(TUNGSTEN_CARBIDE, STEEL)) == pytest.approx(e_star, rel=1e-14)
-    assert K == pytest.approx(4.0 / 3.0 * e_star * math.sqrt(0.5 * float(fill_height(0.5, R))), rel=1e-14)
+    # Θ = 1/2 wets half the perimeter, πR, over a fifth of the hole; the particles cover it
+    # at ψ and each contact is Hertzian with the particle's radius.
+    contacts = float(BED.filling_ratio) * math.pi * R * 0.5 / 5 / (math.pi * 0.25e-3**2)
+    assert K == pytest.approx(contacts * 4.0 / 3.0 * e_star * math.sqrt(0.25e-3), rel=1e-12)
+
+
+@pytest.mark.parametrize("packing, arc", [(0.5, math.pi), (1.0, 2.0 * math.pi)])
+def test_wall_contact_count_closed_forms_and_finite_gradient(packing, arc):
+    bed = ParticleBed(TUNGSTEN_CARBIDE, 0.3e-3, packing)
+    n = float(wall_contact_count(bed, HOLE, 4))
+    assert n == pytest.approx(float(bed.filling_ratio) * arc * R * 0.5 / 4 / (math.pi * 0.15e-3**2), rel=1e-5)
+    grads = jax.grad(lambda d, p: wall_contact_count(ParticleBed(TUNGSTEN_CARBIDE, d, p), HOLE, 4),
+                     argnums=(0, 1))(0.3e-3, packing)
+    assert all(np.isfinite(float(g)) for g in grads)
+    assert float(grads[0]) == pytest.approx(-2.0 * n / 0.3e-3, rel=1e-9)  # n ∝ d⁻²
 
 
 def test_equivalent_spheres_geometry():
