@@ -41,13 +41,9 @@ def _matrices(sys: ModalSystem):
     return mass, stiffness, damping
 
 
-def linear_frf(sys: ModalSystem, freqs, force_rms=10.0, band_hz=6400.0, iterations=6):
-    """Accelerance at the measurement points, (m/s²)/N, shape (points, lines).
-
-    **Arguments:** ``freqs`` evenly spaced lines (Hz) covering the band where the response
-    lives (they are also the quadrature of the slip-rate variance); ``force_rms`` N over
-    0–``band_hz`` Hz (white); ``iterations`` of the shear linearisation's fixed point.
-    """
+def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
+    """Lines ω (rad/s), displacement per unit force x (lines, modes+spheres), the shear's
+    converged equivalent damping matrix, the shear-free damping matrix and the force PSD."""
     n, j = sys.num_modes, sys.num_spheres
     mass, stiffness, damping = _matrices(sys)
     force = jnp.concatenate([sys.phi_force, jnp.zeros(j)]).astype(complex)
@@ -60,14 +56,40 @@ def linear_frf(sys: ModalSystem, freqs, force_rms=10.0, band_hz=6400.0, iteratio
         a = stiffness[None] - w[:, None, None] ** 2 * mass[None] + 1j * w[:, None, None] * c[None]
         return jnp.linalg.solve(a, jnp.broadcast_to(force, (w.shape[0], n + j))[..., None])[..., 0]
 
-    c = damping
+    shear = jnp.zeros_like(damping)
     for _ in range(iterations if psi.shape[1] else 0):
-        rate = (1j * w[:, None] * solve(c)) @ psi  # slip-rate per unit strain rate at each node
+        rate = (1j * w[:, None] * solve(damping + shear)) @ psi  # slip-rate per unit strain rate at each node
         sigma = sys.layer_spacing * jnp.sqrt(psd * df * jnp.sum(jnp.abs(rate) ** 2, axis=0))
         coefficient = sys.shear_weight * sys.layer_spacing * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
-        c = damping + (psi * coefficient) @ psi.T
-    x = solve(c)
-    return -(w**2) * (x[:, :n] @ sys.phi_measure).T
+        shear = (psi * coefficient) @ psi.T
+    return w, solve(damping + shear), shear, damping, psd
+
+
+def linear_frf(sys: ModalSystem, freqs, force_rms=10.0, band_hz=6400.0, iterations=6):
+    """Accelerance at the measurement points, (m/s²)/N, shape (points, lines).
+
+    **Arguments:** ``freqs`` evenly spaced lines (Hz) covering the band where the response
+    lives (they are also the quadrature of the slip-rate variance); ``force_rms`` N over
+    0–``band_hz`` Hz (white); ``iterations`` of the shear linearisation's fixed point.
+    """
+    w, x, *_ = _response(sys, freqs, force_rms, band_hz, iterations)
+    return -(w**2) * (x[:, :sys.num_modes] @ sys.phi_measure).T
+
+
+def linear_dissipation(sys: ModalSystem, freqs, force_rms=10.0, band_hz=6400.0, iterations=6):
+    """Mean power (W) dissipated by each mechanism under the random force of ``linear_frf``:
+    ``{"structural", "shear", "impact"}`` (impact: the spheres' contact damping), from
+    ∫ S_F v̄ᵀ C v df over the lines."""
+    n = sys.num_modes
+    w, x, shear, damping, psd = _response(sys, freqs, force_rms, band_hz, iterations)
+    v = 1j * w[:, None] * x
+    df = freqs[1] - freqs[0]
+
+    def power(c):
+        return psd * df * jnp.sum(jnp.real(jnp.einsum("li,ij,lj->l", jnp.conj(v), c, v)))
+
+    structural = jnp.zeros_like(damping).at[:n, :n].set(jnp.diag(2.0 * sys.zeta * sys.omega))
+    return {"structural": power(structural), "shear": power(shear), "impact": power(damping - structural)}
 
 
 def linear_damping(sys: ModalSystem, modes=5, resolution_hz=0.5, measurement=0, **kwargs):
