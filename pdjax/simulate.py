@@ -88,7 +88,7 @@ def _rigid_and_bending(x, length, mass, count):
 
 def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8, zeta=None,
                  excitation_x=EXCITATION_X, measurement_x=MEASUREMENT_X, spheres_per_hole: int = 5,
-                 restitution=0.6, contact_modulus=None, pressure_scale=1.0, shear_nodes: int = 24,
+                 restitution=None, contact_modulus=None, pressure_scale=None, shear_nodes: int = 24,
                  slip_rate_smoothing=SLIP_RATE_SMOOTHING, contact_smoothing=CONTACT_SMOOTHING,
                  gravity=GRAVITY):
     """Assemble the modal model of ``beam`` with ``bed`` in every hole (``None``: empty).
@@ -96,8 +96,10 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     **Arguments:** ``num_modes`` elastic modes (static); ``zeta`` their structural damping
     ratios (default: Table 3's empty drilled beam for modes 1–5, the last value above);
     ``excitation_x``, ``measurement_x`` positions along the beam (m); ``spheres_per_hole``
-    (static); ``restitution``; ``contact_modulus`` E* (Pa, default Hertz WC–steel);
-    ``pressure_scale`` multiplies the granular pressure (1 = gravity, eq. 7');
+    (static); the closure of the bed — ``restitution`` e and modulus ``contact_modulus``
+    (Pa) of the particle–wall contacts, ``pressure_scale`` on the granular pressure
+    (1 = gravity, eq. 7') — each defaulting to the shipped calibration
+    (``pdjax.calibration.load()``; the solid WC–steel Hertz modulus is 1.6e11 Pa);
     ``shear_nodes`` Gauss points per hole; smoothing of slip rate (m/s) and contact (m).
     """
     length = beam.length
@@ -109,6 +111,13 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
         zeta = np.concatenate([base, np.full(max(num_modes - base.size, 0), base[-1])])[:num_modes]
     zeta = check_range(jnp.broadcast_to(jnp.asarray(zeta, jnp.float64), (num_modes,)), "zeta", 0.0, 1.0,
                        hi_open=True)
+    if restitution is None or contact_modulus is None or pressure_scale is None:
+        from pdjax.calibration import load  # the shipped fit (docs/MODEL.md §13)
+
+        closure = load()
+        restitution = closure.restitution if restitution is None else restitution
+        contact_modulus = closure.contact_modulus if contact_modulus is None else contact_modulus
+        pressure_scale = closure.pressure_scale if pressure_scale is None else pressure_scale
     pressure_scale = check_range(pressure_scale, "pressure_scale", 0.0)
     if bed is not None:
         for hole in beam.section.holes:

@@ -1,0 +1,263 @@
+"""Calibration of the granular-bed closure against the paper's measured damping (Table 4).
+
+Three global, physical parameters (docs/MODEL.md §13, "Calibration"), the same for every
+particle size, packing and mode:
+
+* ``contact_modulus`` E_c (Pa): modulus of the particle–wall Hertz contacts that carry
+  each equivalent sphere (``pdjax.impact.wall_contact_count``);
+* ``restitution`` e of those contacts;
+* ``pressure_scale``: factor on the gravity (Janssen) pressure between particle layers,
+  i.e. on the Coulomb shear force.
+
+They are fitted by L-BFGS (optax) to the visible Table-4 values through the linearised
+model of ``pdjax.linear`` at the test level ``force_rms`` (the prediction route; the
+time-domain simulation checks it, tests/test_calibration.py). The loss is the mean squared
+log10 error; the uncertainty is the Laplace (Gauss–Newton) covariance of the fitted
+unconstrained parameters. The shipped fit lives in ``pdjax/data/calibration.json``.
+"""
+
+import functools
+import json
+import math
+import time
+from importlib import resources
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from pdjax import paper
+from pdjax.beam import Beam, paper_beam
+from pdjax.damping import mode_bands
+from pdjax.impact import _restitution_table
+from pdjax.linear import linear_damping
+from pdjax.material import TUNGSTEN_CARBIDE
+from pdjax.packing import ParticleBed
+from pdjax.simulate import modal_system
+
+#: The model settings every calibrated prediction uses (docs/MODEL.md §13).
+SETTINGS = {
+    "num_modes": 6,  # elastic modes in the model; five are reported
+    "spheres_per_hole": 5,
+    "force_rms_n": 0.5,  # test level: random force over 0-6.4 kHz, N RMS
+    "band_hz": 6400.0,
+    "resolution_hz": 1.0,
+    "iterations": 4,  # fixed-point passes of the shear linearisation
+}
+NAMES = ("contact_modulus", "restitution", "pressure_scale")
+UNITS = {"contact_modulus": "Pa", "restitution": "", "pressure_scale": ""}
+
+
+class Closure(eqx.Module):
+    """The calibrated parameters of the bed (array leaves, differentiable)."""
+
+    contact_modulus: jax.Array  # Pa
+    restitution: jax.Array
+    pressure_scale: jax.Array
+
+    def system(self, beam: Beam, bed: ParticleBed | None, **kwargs):
+        """``modal_system`` of ``beam`` with ``bed`` under this closure (``kwargs`` passed on)."""
+        kwargs.setdefault("num_modes", SETTINGS["num_modes"])
+        kwargs.setdefault("spheres_per_hole", SETTINGS["spheres_per_hole"])
+        return modal_system(beam, bed, restitution=self.restitution, contact_modulus=self.contact_modulus,
+                            pressure_scale=self.pressure_scale, **kwargs)
+
+
+def _e_min():
+    return float(_restitution_table()[1].min()) + 1e-3
+
+
+def to_unconstrained(closure: Closure):
+    """θ = (ln E_c, logit of e on [e_min, 1], ln pressure scale)."""
+    lo = _e_min()
+    u = (closure.restitution - lo) / (1.0 - lo)
+    return jnp.stack([jnp.log(closure.contact_modulus), jnp.log(u / (1.0 - u)), jnp.log(closure.pressure_scale)])
+
+
+#: Box on (ln E_c, ln pressure scale) that keeps a line search's trial steps physical.
+_LOG_BOX = ((math.log(1e4), math.log(1e12)), (math.log(1e-4), math.log(1e3)))
+
+
+def from_unconstrained(theta):
+    """Inverse of ``to_unconstrained`` (trial points outside ``_LOG_BOX`` are clipped to it)."""
+    lo = _e_min()
+    (m_lo, m_hi), (p_lo, p_hi) = _LOG_BOX
+    return Closure(jnp.exp(jnp.clip(theta[0], m_lo, m_hi)), lo + (1.0 - lo) * jax.nn.sigmoid(theta[1]),
+                   jnp.exp(jnp.clip(theta[2], p_lo, p_hi)))
+
+
+def _configs(keys):
+    keys = list(keys)
+    return (jnp.array([k[0] * 1e-3 for k in keys]), jnp.array([float(k[1]) for k in keys]))
+
+
+def _bands(beam):
+    return mode_bands(modal_system(beam, None, num_modes=SETTINGS["num_modes"]).elastic_frequencies_hz(5))
+
+
+def predict(closure: Closure, keys, beam: Beam | None = None, material=TUNGSTEN_CARBIDE, bands=None):
+    """Damping ratios of modes 1–5, shape (len(keys), 5), for configurations ``keys`` =
+    [(diameter_mm, Θ), …] of ``material`` in every hole of ``beam`` (default: the paper's).
+
+    Under ``jit``, pass a concrete ``beam`` and its ``bands`` (``mode_bands`` of its empty
+    frequencies), which are static data of the FRF's search windows.
+    """
+    beam = paper_beam() if beam is None else beam
+    bands = _bands(beam) if bands is None else bands
+    diameters, packings = _configs(keys)
+
+    def one(diameter, packing):
+        sys = closure.system(beam, ParticleBed(material, diameter, packing))
+        return linear_damping(sys, resolution_hz=SETTINGS["resolution_hz"], bands=bands,
+                              iterations=SETTINGS["iterations"], force_rms=SETTINGS["force_rms_n"],
+                              band_hz=SETTINGS["band_hz"])[1]
+
+    return jax.vmap(one)(diameters, packings)
+
+
+def residuals(theta, keys, measured, beam, bands):
+    """log10(ζ_pred/ζ_exp) for every value, flattened (predictions clipped to [1e-5, 0.5])."""
+    zeta = predict(from_unconstrained(theta), keys, beam, bands=bands)
+    return (jnp.log10(jnp.clip(zeta, 1e-5, 0.5)) - jnp.log10(measured)).ravel()
+
+
+class Fit(eqx.Module):
+    """Result of ``calibrate``: the closure, its loss and Laplace uncertainty."""
+
+    closure: Closure
+    theta: jax.Array
+    loss: jax.Array  # mean squared log10 error
+    covariance: jax.Array  # of theta
+    steps: int = eqx.field(static=True)
+    keys: tuple = eqx.field(static=True)
+
+    def std(self):
+        """One-sigma uncertainty of each parameter in its own unit (delta method)."""
+        s = np.sqrt(np.diag(np.asarray(self.covariance)))
+        c = self.closure
+        lo = _e_min()
+        de = float((c.restitution - lo) * (1.0 - (c.restitution - lo) / (1.0 - lo)))
+        return {"contact_modulus": float(c.contact_modulus) * s[0], "restitution": de * s[1],
+                "pressure_scale": float(c.pressure_scale) * s[2]}
+
+
+def default_start():
+    """Starting point: a bed 1000× softer than solid WC–steel, e = 0.5, gravity pressure."""
+    return Closure(jnp.asarray(1.6e8), jnp.asarray(0.5), jnp.asarray(1.0))
+
+
+def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, progress=None, measured=None):
+    """Fit the closure to the visible Table-4 values of ``keys`` (default: all visible).
+
+    **Arguments:** ``start`` closure (default ``default_start()``); at most ``max_steps``
+    L-BFGS steps, stopping when the loss improves by less than ``tol``; ``progress(step,
+    loss, seconds)`` called after each step; ``measured`` {key: [ζ1..ζ5]} to fit instead
+    of Table 4 (e.g. synthetic data). **Returns** a ``Fit``.
+    """
+    table = paper.table4("experiment") if measured is None else measured
+    keys = tuple(sorted(table) if keys is None else keys)
+    missing = [k for k in keys if k not in table]
+    if missing:
+        raise ValueError(f"keys {missing} have no measured values (withheld or unknown); "
+                         f"allowed: {sorted(table)}")
+    measured = jnp.array([table[k] for k in keys])
+    beam = paper_beam()
+    bands = _bands(beam)
+
+    def res(theta):
+        return residuals(theta, keys, measured, beam, bands)
+
+    def loss(theta):
+        return jnp.mean(res(theta) ** 2)
+
+    optimiser = optax.lbfgs()
+    value_and_grad = optax.value_and_grad_from_state(loss)
+
+    @jax.jit
+    def step(theta, state):
+        value, grad = value_and_grad(theta, state=state)
+        updates, state = optimiser.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
+        return optax.apply_updates(theta, updates), state, value
+
+    theta = to_unconstrained(default_start() if start is None else start)
+    state = optimiser.init(theta)
+    clock, previous, steps = time.time(), math.inf, 0
+    for steps in range(1, max_steps + 1):
+        theta, state, value = step(theta, state)
+        value = float(value)
+        if progress is not None:
+            progress(steps, value, time.time() - clock)
+        if not math.isfinite(value):
+            raise FloatingPointError(f"calibration loss became {value} at step {steps}")
+        if previous - value < tol:
+            break
+        previous = value
+    jac = jax.jacfwd(res)(theta)
+    r = res(theta)
+    dof = max(r.size - theta.size, 1)
+    covariance = jnp.sum(r**2) / dof * jnp.linalg.inv(jac.T @ jac)
+    return Fit(from_unconstrained(theta), theta, jnp.mean(r**2), covariance, steps, keys)
+
+
+def leave_one_out(fit: Fit, max_steps=20, progress=None):
+    """Refit without each configuration in turn (from ``fit``'s closure) and predict it.
+
+    **Returns** {key: [ζ modes 1–5]} of out-of-sample predictions.
+    """
+    out = {}
+    for i, key in enumerate(fit.keys):
+        rest = [k for k in fit.keys if k != key]
+        sub = calibrate(rest, start=fit.closure, max_steps=max_steps)
+        out[key] = [float(z) for z in np.asarray(predict(sub.closure, [key]))[0]]
+        if progress is not None:
+            progress(i + 1, len(fit.keys), key)
+    return out
+
+
+def to_json(fit: Fit, loo=None, seconds=None):
+    """The shipped record of ``fit`` (and its leave-one-out predictions)."""
+    c = fit.closure
+    zeta = np.asarray(predict(c, fit.keys))
+    preds = {k: [float(z) for z in zeta[i]] for i, k in enumerate(fit.keys)}
+    record = {
+        "source": "pdjax.calibration.calibrate on the visible rows of Table 4 (0.3 mm rows withheld); "
+                  "refit with `pdjax reproduce --recalibrate` or `python optimise/calibrate.py`",
+        "settings": SETTINGS,
+        "closure": {n: float(getattr(c, n)) for n in NAMES},
+        "std": fit.std(),
+        "units": UNITS,
+        "loss": float(fit.loss),
+        "steps": fit.steps,
+        "fitted_to": [list(k) for k in fit.keys],
+        "score": paper.score(preds),
+    }
+    if loo is not None:
+        record["leave_one_out"] = {"predictions": [[*k, v] for k, v in loo.items()], "score": paper.score(loo)}
+    if seconds is not None:
+        record["seconds"] = seconds
+    return record
+
+
+def load(path=None) -> Closure:
+    """The shipped (or ``path``'s) calibrated closure."""
+    values = record(path)["closure"]
+    return Closure(*(jnp.asarray(values[n], jnp.float64) for n in NAMES))
+
+
+def record(path=None):
+    """The whole calibration record (closure, uncertainty, scores, leave-one-out)."""
+    if path is not None:
+        with open(path) as f:
+            return json.load(f)
+    return _shipped()
+
+
+@functools.cache
+def _shipped_text():
+    return resources.files("pdjax").joinpath("data/calibration.json").read_text()
+
+
+def _shipped():
+    return json.loads(_shipped_text())

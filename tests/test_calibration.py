@@ -1,0 +1,133 @@
+"""Calibration of the bed closure against Table 4, and the accuracy it ships with."""
+
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from pdjax import calibration, paper
+from pdjax.beam import paper_beam
+from pdjax.damping import frf_damping
+from pdjax.linear import linear_damping
+from pdjax.material import TUNGSTEN_CARBIDE
+from pdjax.packing import ParticleBed
+
+RECORD = calibration.record()
+CLOSURE = calibration.load()
+MEASURED = paper.table4("experiment")
+PAPER = paper.score(paper.table4("theory"))
+
+
+@pytest.fixture(scope="module")
+def shipped_predictions():
+    keys = sorted(MEASURED)
+    zeta = np.asarray(calibration.predict(CLOSURE, keys))
+    return {k: list(map(float, zeta[i])) for i, k in enumerate(keys)}
+
+
+def test_unconstrained_round_trip():
+    theta = calibration.to_unconstrained(CLOSURE)
+    back = calibration.from_unconstrained(theta)
+    for name in calibration.NAMES:
+        assert float(getattr(back, name)) == pytest.approx(float(getattr(CLOSURE, name)), rel=1e-12)
+
+
+def test_shipped_record_is_consistent_and_never_saw_withheld_rows():
+    assert set(RECORD["closure"]) == set(calibration.NAMES)
+    assert all(d != 0.3 for d, _ in RECORD["fitted_to"])  # 0.3 mm rows are withheld
+    assert len(RECORD["fitted_to"]) == len(MEASURED) == 6
+    for name in calibration.NAMES:
+        std = RECORD["std"][name]
+        assert std is not None and 0.0 < std < abs(RECORD["closure"][name])
+
+
+def test_shipped_closure_reproduces_its_recorded_score(shipped_predictions):
+    score = paper.score(shipped_predictions)
+    assert score["overall"] == pytest.approx(RECORD["score"]["overall"], abs=2e-3)
+
+
+def test_accuracy_against_the_paper(shipped_predictions):
+    """Regression pin: fails if the calibrated model falls behind what it achieved.
+
+    On the 0.1 mm rows pdjax beats the paper's own model (0.200); on the 0.5 mm rows it does
+    not (paper 0.095; docs/MODEL.md §13 says why), so that size is pinned at the shipped value.
+    """
+    score = paper.score(shipped_predictions)["by_diameter"]
+    assert score[0.1] < PAPER["by_diameter"][0.1]
+    assert score[0.5] < RECORD["score"]["by_diameter"]["0.5"] + 0.01
+
+
+def test_leave_one_out_is_recorded_and_out_of_sample():
+    loo = RECORD["leave_one_out"]
+    assert len(loo["predictions"]) == 6
+    assert loo["score"]["overall"] >= RECORD["score"]["overall"] - 1e-9  # out of sample cannot fit better
+    assert loo["score"]["overall"] < 0.5
+
+
+def test_trends_emerge_from_the_calibrated_model(shipped_predictions):
+    zeta = {k: np.array(v) for k, v in shipped_predictions.items()}
+    # damping grows with particle size at every packing (modes 1-5 averaged in log)
+    for p in (0.5, 0.9, 1.0):
+        assert np.log(zeta[(0.5, p)]).mean() > np.log(zeta[(0.1, p)]).mean()
+    # the fifth mode is damped most in every visible configuration
+    assert all(np.argmax(z) == 4 for z in zeta.values())
+
+
+def test_prediction_gradient_matches_finite_differences():
+    key = [(0.5, 0.9)]
+    beam = paper_beam()
+    bands = calibration._bands(beam)
+    theta = calibration.to_unconstrained(CLOSURE)
+
+    def f(t):
+        return jnp.sum(jnp.log(calibration.predict(calibration.from_unconstrained(t), key, beam, bands=bands)))
+
+    g = np.asarray(jax.grad(f)(theta))
+    fj = jax.jit(f)
+    for i in range(3):
+        h = 1e-4
+        e = jnp.zeros(3).at[i].set(h)
+        fd = (float(fj(theta + e)) - float(fj(theta - e))) / (2 * h)
+        assert g[i] == pytest.approx(fd, rel=2e-3, abs=1e-4)
+    assert np.all(np.isfinite(np.asarray(jax.jacfwd(f)(theta))))
+
+
+@pytest.mark.slow
+def test_calibration_recovers_a_known_closure():
+    """Synthetic Table 4 from a known closure, fitted from elsewhere: the fit finds it."""
+    truth = calibration.Closure(jnp.asarray(3e8), jnp.asarray(0.5), jnp.asarray(2.0))
+    keys = [(0.1, 1.0), (0.5, 0.5), (0.5, 1.0)]
+    zeta = np.asarray(calibration.predict(truth, keys))
+    synthetic = {k: list(map(float, zeta[i])) for i, k in enumerate(keys)}
+    fit = calibration.calibrate(keys, start=calibration.default_start(), measured=synthetic, max_steps=30,
+                                tol=1e-12)
+    assert float(fit.loss) < 1e-6
+    for name in calibration.NAMES:
+        assert float(getattr(fit.closure, name)) == pytest.approx(float(getattr(truth, name)), rel=0.03)
+
+
+def test_calibrate_rejects_withheld_keys():
+    with pytest.raises(ValueError, match=r"\(0\.3, 1\.0\)"):
+        calibration.calibrate([(0.3, 1.0)], max_steps=1)
+
+
+@pytest.mark.slow
+def test_linearised_route_agrees_with_the_time_domain_simulation():
+    """The prediction route against the simulation of the test at the calibration's level
+    (the spheres stay seated there: docs/MODEL.md §13)."""
+    beam = paper_beam()
+    s = calibration.SETTINGS
+    sys_ = CLOSURE.system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0))
+    _, z_lin = linear_damping(sys_, resolution_hz=1.0, force_rms=s["force_rms_n"], iterations=s["iterations"])
+    est = frf_damping(sys_, force_rms=s["force_rms_n"], resolution_hz=1.0, averages=2)
+    ratio = np.asarray(est.zeta) / np.asarray(z_lin)
+    assert np.all(np.abs(np.log(ratio)) < math.log(1.25)), ratio
+    assert est.response.ok
+
+
+def test_record_is_json_with_units():
+    text = json.dumps(RECORD)
+    assert "contact_modulus" in text and RECORD["units"]["contact_modulus"] == "Pa"
