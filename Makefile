@@ -16,7 +16,7 @@ $(STAMP): requirements.lock pyproject.toml
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/pdjax audit
+	$(BIN)/pdjax reproduce
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

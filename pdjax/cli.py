@@ -8,8 +8,9 @@ import sys
 def _audit(args):
     import numpy as np
 
-    from pdjax import paper
+    from pdjax import calibration, paper
     from pdjax.audit import audit
+    from pdjax.pressure import GRAVITY
     from pdjax.beam import paper_beam
     from pdjax.material import TUNGSTEN_CARBIDE
     from pdjax.packing import ParticleBed
@@ -19,8 +20,12 @@ def _audit(args):
     full = {d: z for (d, packing), z in paper.table4("experiment").items() if packing == 1.0}
     for d_mm, zeta_exp in sorted(full.items()):
         bed = ParticleBed(TUNGSTEN_CARBIDE, d_mm * 1e-3, 1.0)
-        for label, modulus in (("solid WC-steel E*", None), ("bed E* = 1 GPa", 1e9)):
-            r = {k: np.asarray(v) for k, v in audit(beam, bed, zeta_exp, contact_modulus=modulus).items()}
+        c = calibration.load()
+        cases = (("solid WC-steel E*", {}),
+                 ("calibrated closure", {"contact_modulus": c.contact_modulus, "restitution": c.restitution,
+                                         "pressure_acceleration": GRAVITY * c.pressure_scale}))
+        for label, closure in cases:
+            r = {k: np.asarray(v) for k, v in audit(beam, bed, zeta_exp, **closure).items()}
             for k in range(5):
                 rows.append({
                     "diameter_mm": d_mm, "contact": label, "mode": k + 1,
@@ -53,12 +58,16 @@ def _bed(args):
 
 
 def _beam_system(args, bed):
+    """The paper's beam under the shipped calibrated closure (``--uncalibrated``: defaults)."""
+    from pdjax import calibration
     from pdjax.beam import paper_beam
     from pdjax.simulate import modal_system
 
     if args.structure != "beam":
         raise ValueError(f"structure = {args.structure!r}: only 'beam' is available so far")
-    return modal_system(paper_beam(), bed, num_modes=args.num_modes)
+    if getattr(args, "uncalibrated", False):
+        return modal_system(paper_beam(), bed, num_modes=args.num_modes)
+    return calibration.load().system(paper_beam(), bed, num_modes=args.num_modes)
 
 
 def _particle_mass(bed):
@@ -75,10 +84,15 @@ def _damping(args):
 
     bed = _bed(args)
     system = _beam_system(args, bed)
+    from pdjax._validate import check_range
+    from pdjax.calibration import SETTINGS
+
+    level = SETTINGS["force_rms_n"] if args.force_rms is None else args.force_rms
+    check_range(level, "force_rms", 0.0, lo_open=True, unit="N")
     if args.route == "linear":
         from pdjax.linear import linear_damping
 
-        f, z = (np.asarray(a) for a in linear_damping(system, modes=5))
+        f, z = (np.asarray(a) for a in linear_damping(system, modes=5, force_rms=level, iterations=4))
         route = "linear"
     else:
         from pdjax.damping import frf_damping
@@ -87,8 +101,8 @@ def _damping(args):
             print(f"simulating the paper's beam, {args.diameter_mm} mm {args.material}, packing {args.packing}: "
                   f"{args.method} excitation, {args.averages} averages at {args.resolution_hz} Hz ...",
                   file=sys.stderr)
-        est = frf_damping(system, modes=5, resolution_hz=args.resolution_hz, averages=args.averages,
-                          method=args.method, peak=args.peak, seed=args.seed)
+        est = frf_damping(system, modes=5, force_rms=level, resolution_hz=args.resolution_hz,
+                          averages=args.averages, method=args.method, peak=args.peak, seed=args.seed)
         f, z = np.asarray(est.frequency_hz), np.asarray(est.zeta)
         route = f"frf-{args.method}-{args.peak}"
     if not np.all(np.isfinite(z)):
@@ -98,7 +112,7 @@ def _damping(args):
         "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
         "particle_mass_kg": _particle_mass(bed),
         "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k])} for k in range(len(z))],
-        "route": route, "material": args.material,
+        "route": route, "material": args.material, "calibrated": not args.uncalibrated,
     }
     out.update(io.provenance({k: v for k, v in vars(args).items() if k != "func"}))
     if args.json:
@@ -181,6 +195,18 @@ def _simulate(args):
     print("energy (J): " + ", ".join(f"{k} {v:.4e}" for k, v in ledger.items()))
 
 
+def _reproduce(args):
+    from pdjax.reproduce import reproduce
+
+    def say(text):
+        print(text, file=sys.stderr, flush=True)
+
+    if args.leave_one_out and not args.recalibrate:
+        raise ValueError("--leave-one-out refits the closure: use it with --recalibrate")
+    reproduce(args.out, recalibrate=args.recalibrate, leave_one_out=args.leave_one_out,
+              progress=None if args.quiet else say)
+
+
 def _modes(args):
     import numpy as np
 
@@ -226,10 +252,22 @@ def build_parser():
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=_audit)
 
-    p = sub.add_parser("damping", help="modal damping ratios of the paper's beam (simulated H1 + half-power)")
+    p = sub.add_parser("reproduce", help="the paper's beam experiments end to end: Table 4, metric, figures")
+    p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
+    p.add_argument("--recalibrate", action="store_true", help="refit the closure instead of loading the shipped fit")
+    p.add_argument("--leave-one-out", action="store_true",
+                   help="with --recalibrate: also refit without each configuration (about 6x longer)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=_reproduce)
+
+    p = sub.add_parser("damping", help="calibrated modal damping ratios of the paper's beam, any size and packing")
     _model_args(p)
-    p.add_argument("--route", choices=("frf", "linear"), default="frf",
-                   help="frf: simulate the test (default); linear: linearised frequency-domain model (seconds)")
+    p.add_argument("--route", choices=("linear", "frf"), default="linear",
+                   help="linear: calibrated linearised model, the prediction route (default, seconds); "
+                        "frf: simulate the test in the time domain and fit the H1 (tens of seconds)")
+    p.add_argument("--force-rms", type=float, default=None,
+                   help="test level: random force RMS over 0-6.4 kHz, N (default: the calibration's, 0.5)")
+    p.add_argument("--uncalibrated", action="store_true", help="the model's physical defaults, not the fitted closure")
     p.add_argument("--resolution-hz", type=float, default=1.0, help="FRF line spacing, Hz (default 1)")
     p.add_argument("--averages", type=int, default=2, help="FRF averages (default 2)")
     p.add_argument("--method", choices=("periodic", "random"), default="periodic",
