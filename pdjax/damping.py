@@ -13,11 +13,22 @@ from pdjax.frf import half_power, half_power_fit, welch_h1
 from pdjax.simulate import ModalSystem, default_max_steps, simulate
 
 
-def mode_bands(frequencies_hz):
-    """Search bands around each resonance: from the midpoints to the neighbouring modes."""
+def mode_bands(frequencies_hz, merge=5e-3):
+    """Search bands around each resonance: from the midpoints to the neighbouring modes.
+
+    Ascending frequencies within a relative ``merge`` of their predecessor are one resonance
+    (a square plate's repeated pair): each member gets the group's band, so the group is
+    fitted once and its members report the same frequency and damping. **Returns**
+    ``(lo, hi)``, one entry per frequency, Hz.
+    """
     f = np.asarray(frequencies_hz, dtype=float)
-    edges = np.concatenate([[0.5 * f[0]], 0.5 * (f[1:] + f[:-1]), [f[-1] + 0.5 * (f[-1] - f[-2])]])
-    return edges[:-1], edges[1:]
+    group = np.concatenate([[0], np.cumsum(f[1:] > f[:-1] * (1.0 + merge))])
+    centre = np.array([f[group == g].mean() for g in range(group[-1] + 1)])
+    if centre.size == 1:  # a single resonance: an octave around it
+        return np.full(f.size, 0.5 * centre[0]), np.full(f.size, 1.5 * centre[0])
+    edges = np.concatenate([[0.5 * centre[0]], 0.5 * (centre[1:] + centre[:-1]),
+                            [centre[-1] + 0.5 * (centre[-1] - centre[-2])]])
+    return edges[:-1][group], edges[1:][group]
 
 
 class DampingEstimate(eqx.Module):

@@ -268,6 +268,23 @@ def evaluate(plate: Plate, coefficients, x, y):
     return tuple(o[0] for o in out) if vector else out
 
 
+def evaluate_slopes(plate: Plate, coefficients, x, y):
+    """Slopes of Ritz fields at points (x, y) (m, from the corner), as ``evaluate``.
+
+    **Returns** ``(w_x, w_y)`` in the unit of the coefficients per m; shape (*points) for
+    (N²,) coefficients, (K, *points) for (N², K).
+    """
+    n = plate.basis_size
+    x, y = jnp.broadcast_arrays(jnp.asarray(x, jnp.float64), jnp.asarray(y, jnp.float64))
+    X, dX, _ = beam_basis(x, plate.length, n)
+    Y, dY, _ = beam_basis(y, plate.width, n)
+    c = jnp.asarray(coefficients)
+    vector = c.ndim == 1
+    c = c.reshape(n, n, -1)
+    out = tuple(jnp.einsum("mnk,m...,n...->k...", c, u, v) for u, v in ((dX, Y), (X, dY)))
+    return tuple(o[0] for o in out) if vector else out
+
+
 def paper_plate(hole_offset=0.0, hole_pitch=60e-3, line_mass=0.0, basis_size=10, material=STEEL):
     """The paper's test plate: steel 300 × 300 × 13 mm, four 6 mm through-holes each way.
 

@@ -40,7 +40,9 @@ SLIP_RATE_SMOOTHING = 1e-7
 
 
 class ModalSystem(eqx.Module):
-    """Every array the right-hand side needs: a pure pytree, built by ``modal_system``."""
+    """Every array the right-hand side needs: a pure pytree, built by ``modal_system`` (beam)
+    or ``plate_system.plate_system`` (plate). The first ``rigid_modes`` (static) modes are
+    rigid-body modes with omega 0; the rest are elastic, ascending."""
 
     omega: Float[Array, " k"]  # rad/s, rigid modes 0
     zeta: Float[Array, " k"]
@@ -57,6 +59,7 @@ class ModalSystem(eqx.Module):
     sphere_alpha: Float[Array, " j"]
     contact_smoothing: Float[Array, ""]
     gravity: Float[Array, ""]
+    rigid_modes: int = eqx.field(static=True, default=2)  # leading modes with omega 0 (beam 2, plate 3)
 
     @property
     def num_modes(self):
@@ -67,8 +70,9 @@ class ModalSystem(eqx.Module):
         return self.sphere_mass.shape[0]
 
     def elastic_frequencies_hz(self, count):
-        """Natural frequencies of the first ``count`` elastic modes (after the two rigid), Hz."""
-        return np.asarray(self.omega)[2:2 + count] / (2.0 * math.pi)
+        """Natural frequencies of the first ``count`` elastic modes (after the ``rigid_modes``
+        rigid-body modes), Hz."""
+        return np.asarray(self.omega)[self.rigid_modes:self.rigid_modes + count] / (2.0 * math.pi)
 
     def static_penetration(self):
         """Gravity penetration of each resting sphere, (m g / k)^{2/3}, m."""
