@@ -57,8 +57,44 @@ def _beam_system(args, bed):
     from pdjax.simulate import modal_system
 
     if args.structure != "beam":
-        raise ValueError(f"structure = {args.structure!r}: only 'beam' is available so far")
+        raise ValueError(f"structure = {args.structure!r}: only 'beam' is available for this command")
     return modal_system(paper_beam(), bed, num_modes=args.num_modes)
+
+
+#: Paper's plate in ``pdjax damping``: Ritz basis (as ``pdjax modes``), elastic modes reported.
+PLATE_BASIS, PLATE_MODES, PLATE_MODEL_MODES = 12, 8, 12
+STRUCTURES = ("beam", "plate")
+
+
+def _resolve_structure(args):
+    """Check --structure/--arrangement/--point and fill the per-structure defaults in place."""
+    from pdjax._validate import check_range
+    from pdjax.plate_system import ARRANGEMENTS
+
+    if args.structure not in STRUCTURES:
+        raise ValueError(f"structure = {args.structure!r} is not one of {', '.join(map(repr, STRUCTURES))}")
+    plate = args.structure == "plate"
+    if not plate and (args.arrangement is not None or args.point is not None):
+        raise ValueError("--arrangement and --point apply to --structure plate only")
+    if plate:
+        args.arrangement = "full" if args.arrangement is None else args.arrangement
+        if args.arrangement not in ARRANGEMENTS:
+            raise ValueError(f"arrangement = {args.arrangement!r} is not one of {', '.join(map(repr, ARRANGEMENTS))}")
+        args.point = 2 if args.point is None else args.point
+        check_range(args.point, "point", 1, 4)
+    if args.route is None:
+        args.route = "linear" if plate else "frf"
+    if args.num_modes is None:
+        args.num_modes = PLATE_MODEL_MODES if plate else 6
+    if plate:
+        check_range(args.num_modes, "num_modes", PLATE_MODES, PLATE_BASIS**2 - 3)
+
+
+def _plate_system(args, bed):
+    from pdjax.plate import paper_plate
+    from pdjax.plate_system import plate_system
+
+    return plate_system(paper_plate(basis_size=PLATE_BASIS), bed, args.arrangement, num_modes=args.num_modes)
 
 
 def _particle_mass(bed):
@@ -73,38 +109,58 @@ def _damping(args):
 
     from pdjax import io
 
+    _resolve_structure(args)
     bed = _bed(args)
-    system = _beam_system(args, bed)
+    plate = args.structure == "plate"
+    system = _plate_system(args, bed) if plate else _beam_system(args, bed)
+    count = PLATE_MODES if plate else 5
+    measurement = args.point - 1 if plate else 0
     if args.route == "linear":
-        from pdjax.linear import linear_damping
+        if plate:
+            from pdjax.plate_system import plate_damping
 
-        f, z = (np.asarray(a) for a in linear_damping(system, modes=5))
+            f, z = (np.asarray(a) for a in plate_damping(system, modes=count, measurement=measurement))
+        else:
+            from pdjax.linear import linear_damping
+
+            f, z = (np.asarray(a) for a in linear_damping(system, modes=5))
         route = "linear"
     else:
         from pdjax.damping import frf_damping
 
         if not args.json:
-            print(f"simulating the paper's beam, {args.diameter_mm} mm {args.material}, packing {args.packing}: "
-                  f"{args.method} excitation, {args.averages} averages at {args.resolution_hz} Hz ...",
+            print(f"simulating the paper's {args.structure}, {args.diameter_mm} mm {args.material}, packing "
+                  f"{args.packing}: {args.method} excitation, {args.averages} averages at {args.resolution_hz} Hz ...",
                   file=sys.stderr)
-        est = frf_damping(system, modes=5, resolution_hz=args.resolution_hz, averages=args.averages,
-                          method=args.method, peak=args.peak, seed=args.seed)
+        est = frf_damping(system, modes=count, resolution_hz=args.resolution_hz, averages=args.averages,
+                          method=args.method, peak=args.peak, seed=args.seed, measurement=measurement)
         f, z = np.asarray(est.frequency_hz), np.asarray(est.zeta)
         route = f"frf-{args.method}-{args.peak}"
     if not np.all(np.isfinite(z)):
         bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
         raise RuntimeError(f"no resonance found for modes {bad}: refine --resolution-hz")
+    if plate:
+        from pdjax.plate_system import particle_mass
+
+        mass = float(particle_mass(system))
+    else:
+        mass = _particle_mass(bed)
     out = {
         "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
-        "particle_mass_kg": _particle_mass(bed),
+        "particle_mass_kg": mass,
         "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k])} for k in range(len(z))],
         "route": route, "material": args.material,
     }
-    out.update(io.provenance({k: v for k, v in vars(args).items() if k != "func"}))
+    if plate:
+        out.update({"arrangement": args.arrangement, "measurement_point": args.point})
+    # plate-only options are left out of the beam's configuration (its hash is unchanged)
+    out.update(io.provenance({k: v for k, v in vars(args).items()
+                              if k != "func" and not (k in ("arrangement", "point") and v is None)}))
     if args.json:
         print(json.dumps(out))
         return
-    print(f"particle mass {out['particle_mass_kg'] * 1e3:.1f} g ({route} route)")
+    where = f", {args.arrangement} arrangement, point #{args.point}" if plate else ""
+    print(f"{args.structure}{where}: particle mass {out['particle_mass_kg'] * 1e3:.1f} g ({route} route)")
     print(f"{'mode':>4} {'f (Hz)':>9} {'zeta':>9}")
     for m in out["modes"]:
         print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {m['zeta']:9.5f}")
@@ -209,12 +265,12 @@ class _Parser(argparse.ArgumentParser):
 def _model_args(p):
     p.add_argument("--config", metavar="FILE.toml",
                    help="TOML file of option values (keys as the long options, with _ for -); flags override it")
-    p.add_argument("--structure", default="beam", help="beam (the paper's test beam)")
+    p.add_argument("--structure", default="beam", help="beam (the paper's test beam); damping also takes plate")
     p.add_argument("--diameter-mm", type=float, default=0.5, help="particle diameter, mm (default 0.5)")
     p.add_argument("--packing", type=float, default=1.0, help="volumetric packing ratio Θ in (0, 1] (default 1)")
     p.add_argument("--material", default="tungsten_carbide",
                    help="tungsten_carbide (default), stainless_steel or aluminium")
-    p.add_argument("--num-modes", type=int, default=6, help="elastic modes in the model (default 6)")
+    p.add_argument("--num-modes", type=int, default=6, help="elastic modes in the model (default 6; plate 12)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random excitation (default 0)")
 
 
@@ -226,10 +282,16 @@ def build_parser():
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=_audit)
 
-    p = sub.add_parser("damping", help="modal damping ratios of the paper's beam (simulated H1 + half-power)")
+    p = sub.add_parser("damping", help="modal damping ratios of the paper's beam or plate (H1 + half-power)")
     _model_args(p)
-    p.add_argument("--route", choices=("frf", "linear"), default="frf",
-                   help="frf: simulate the test (default); linear: linearised frequency-domain model (seconds)")
+    p.set_defaults(num_modes=None)
+    p.add_argument("--arrangement", default=None,
+                   help="plate only: full (every hole, default) or partial (3 holes each way over 3/5 length)")
+    p.add_argument("--point", type=int, default=None,
+                   help="plate only: measurement point #1-#4 whose FRF gives the damping (default 2)")
+    p.add_argument("--route", choices=("frf", "linear"), default=None,
+                   help="frf: simulate the test (beam default); linear: linearised frequency-domain model "
+                        "(seconds; plate default)")
     p.add_argument("--resolution-hz", type=float, default=1.0, help="FRF line spacing, Hz (default 1)")
     p.add_argument("--averages", type=int, default=2, help="FRF averages (default 2)")
     p.add_argument("--method", choices=("periodic", "random"), default="periodic",

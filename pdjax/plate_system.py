@@ -82,7 +82,7 @@ def _in_plate(point, plate, name):
         raise PdjaxInputError(f"{name} must be (x, y) pairs in m, got shape {point.shape}")
     check_range(point[..., 0], f"{name} x", 0.0, float(plate.length), unit="m")
     check_range(point[..., 1], f"{name} y", 0.0, float(plate.width), unit="m")
-    return jnp.asarray(point, jnp.float64)
+    return point
 
 
 def arrangement_holes(plate: Plate, arrangement="full", excitation_xy=EXCITATION_XY,
@@ -100,7 +100,8 @@ def arrangement_holes(plate: Plate, arrangement="full", excitation_xy=EXCITATION
     if arrangement == "full":
         return tuple(Hole(h.diameter, h.length, 0.0, None, h.offset, h.lateral) for h in plate.holes_x), tuple(
             Hole(h.diameter, h.length, 0.0, None, h.offset, h.lateral) for h in plate.holes_y)
-    fraction = float(check_range(partial_fraction, "partial_fraction", 0.0, 1.0, lo_open=True))
+    fraction = float(partial_fraction)
+    check_range(fraction, "partial_fraction", 0.0, 1.0, lo_open=True)
     xe, ye = (float(v) for v in _in_plate(excitation_xy, plate, "excitation_xy"))
     out = []
     for holes, along_e, across_e, along, across in ((plate.holes_x, xe, ye, plate.length, plate.width),
@@ -186,11 +187,12 @@ def plate_system(plate: Plate, bed: ParticleBed | None = None, arrangement="full
     hole (``sphere_counts``); ``restitution``;
     ``contact_modulus`` E* (Pa, default Hertz WC–steel); ``pressure_scale`` on the granular
     pressure; ``shear_nodes`` Gauss points per hole; smoothing of slip rate (m/s) and
-    contact (m); ``partial_fraction`` of the partial arrangement.
+    contact (m); ``partial_fraction`` of the partial arrangement. ``num_modes`` must not
+    keep only one mode of a repeated pair (raises).
     **Returns** a ``ModalSystem`` with ``rigid_modes = 3``: ``simulate``, ``frf_damping``
     and ``linear_damping`` apply unchanged.
     """
-    check_range(num_modes, "num_modes", 1.0, float(plate.basis_size**2 - RIGID_BODY_MODES))
+    check_range(num_modes, "num_modes", 1.0, float(plate.basis_size**2 - RIGID_BODY_MODES - 1))
     excitation_xy = _in_plate(excitation_xy, plate, "excitation_xy")
     measurement_xy = _in_plate(np.atleast_2d(np.asarray(measurement_xy, dtype=float)), plate, "measurement_xy")
     lm = _concrete(jnp.concatenate([plate.line_mass_x, plate.line_mass_y]))
@@ -198,6 +200,7 @@ def plate_system(plate: Plate, bed: ParticleBed | None = None, arrangement="full
         raise PdjaxInputError("plate line_mass_x/line_mass_y must be 0 for plate_system: the particles enter "
                               "through bed and arrangement (as equivalent spheres)")
     holes_x, holes_y = arrangement_holes(plate, arrangement, excitation_xy, partial_fraction)
+    excitation_xy, measurement_xy = jnp.asarray(excitation_xy), jnp.asarray(measurement_xy)
     zeta = PLATE_STRUCTURAL_DAMPING if zeta is None else zeta
     zeta = check_range(jnp.broadcast_to(jnp.asarray(zeta, jnp.float64), (num_modes,)), "zeta", 0.0, 1.0,
                        hi_open=True)
@@ -206,10 +209,17 @@ def plate_system(plate: Plate, bed: ParticleBed | None = None, arrangement="full
         _check_depths(holes_x, holes_y)
         for hole in holes_x + holes_y:
             check_bed_in_hole(bed, hole)
-    counts = tuple(sphere_counts(holes_x + holes_y, spheres_per_hole))
-    return _assemble(plate, bed, holes_x, holes_y, num_modes, zeta, excitation_xy, measurement_xy,
-                     counts, _traced(restitution), _traced(contact_modulus), pressure_scale, shear_nodes,
-                     _traced(slip_rate_smoothing), _traced(contact_smoothing), _traced(gravity))
+    share = 1.0 if arrangement == "full" else float(partial_fraction)  # concrete, also under jit
+    counts = tuple(sphere_counts([share] * (len(holes_x) + len(holes_y)), spheres_per_hole))
+    sys, next_hz = _assemble(plate, bed, holes_x, holes_y, num_modes, zeta, excitation_xy, measurement_xy,
+                             counts, _traced(restitution), _traced(contact_modulus), pressure_scale, shear_nodes,
+                             _traced(slip_rate_smoothing), _traced(contact_smoothing), _traced(gravity))
+    last, following = _concrete(sys.omega[-1] / (2.0 * math.pi)), _concrete(next_hz)
+    if last is not None and following is not None and following - last < 1e-6 * following:
+        raise PdjaxInputError(f"num_modes = {num_modes} keeps one mode of a repeated pair ({float(last):.1f} Hz): "
+                              f"the result would depend on an arbitrary basis of the pair; use {num_modes - 1} "
+                              f"or {num_modes + 1}")
+    return sys
 
 
 def _traced(x):
@@ -235,17 +245,12 @@ def mode_coefficients(plate: Plate, num_modes):
             jnp.concatenate([rigid, c[:, elastic]], axis=1))
 
 
-def sphere_counts(holes, spheres_per_hole):
-    """Equivalent spheres in each hole (static ints): ``spheres_per_hole`` for a hole filled
-    over its whole length, proportionally fewer (at least one) for a part-filled hole, so
-    every sphere stands for about the same length of bed in every arrangement."""
-    counts = []
-    for h in holes:
-        share = _concrete(h.fill_length / h.length)
-        if share is None:
-            raise PdjaxInputError("plate_system needs concrete hole fill extents (they set the sphere counts)")
-        counts.append(max(1, round(spheres_per_hole * float(share))))
-    return counts
+def sphere_counts(shares, spheres_per_hole):
+    """Equivalent spheres in each hole (static ints) from the filled ``shares`` of their
+    lengths (Python floats): ``spheres_per_hole`` for a fully filled hole, proportionally
+    fewer (at least one) for a part-filled one, so every sphere stands for about the same
+    length of bed in every arrangement."""
+    return [max(1, round(spheres_per_hole * float(share))) for share in shares]
 
 
 def _on_axis(plate, hole, s, along_x):
@@ -260,7 +265,8 @@ def _assemble(plate, bed, holes_x, holes_y, num_modes, zeta, excitation_xy, meas
               restitution, contact_modulus, pressure_scale, shear_nodes, slip_rate_smoothing, contact_smoothing,
               gravity):
     """The numerical core of ``plate_system``, compiled once per shape."""
-    f, coefficients = mode_coefficients(plate, num_modes)
+    f, coefficients = mode_coefficients(plate, num_modes + 1)  # one more: to check a pair is not split
+    next_hz, f, coefficients = f[-1], f[:-1], coefficients[:, :-1]
     omega = 2.0 * math.pi * f
     zeta = jnp.concatenate([jnp.zeros(RIGID_BODY_MODES), zeta])
 
@@ -277,7 +283,7 @@ def _assemble(plate, bed, holes_x, holes_y, num_modes, zeta, excitation_xy, meas
         empty = jnp.zeros((num_modes + RIGID_BODY_MODES, 0))
         z = jnp.zeros(0)
         return ModalSystem(omega, zeta, phi_force, phi_measure, empty, empty, z, z, sphere_mass=z, sphere_gap=z,
-                           sphere_stiffness=z, sphere_alpha=z, **common)
+                           sphere_stiffness=z, sphere_alpha=z, **common), next_hz
     volumes = bed_volumes(bed, holes_x, holes_y, plate)
     psi, weight, spacing, phi_sph, sph = [], [], [], [], []
     s = layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
@@ -299,7 +305,7 @@ def _assemble(plate, bed, holes_x, holes_y, num_modes, zeta, excitation_xy, meas
     return ModalSystem(omega, zeta, phi_force, phi_measure, jnp.concatenate(phi_sph, axis=1),
                        jnp.concatenate(psi, axis=1), jnp.concatenate(weight), jnp.concatenate(spacing),
                        sphere_mass=rep("mass"), sphere_gap=rep("gap"), sphere_stiffness=rep("stiffness"),
-                       sphere_alpha=jax.vmap(damping_coefficient)(rep("restitution")), **common)
+                       sphere_alpha=jax.vmap(damping_coefficient)(rep("restitution")), **common), next_hz
 
 
 def particle_mass(sys: ModalSystem):

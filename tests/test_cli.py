@@ -43,7 +43,8 @@ def test_modes_json_contract(capsys):
     (["damping", "--packing", "1.5", "--json"], "packing ratio Theta = 1.5"),
     (["damping", "--diameter-mm", "3", "--json"], "particle diameter = 0.003 m"),
     (["damping", "--material", "lead", "--json"], "material = 'lead'"),
-    (["damping", "--structure", "plate", "--json"], "structure = 'plate'"),
+    (["damping", "--structure", "disk", "--json"], "structure = 'disk'"),
+    (["damping", "--arrangement", "full", "--json"], "--arrangement and --point apply to --structure plate"),
     (["modes", "--count", "0"], "count = 0"),
     (["simulate", "--duration", "-1", "--out", "/tmp/pdjax-never"], "duration = -1 s"),
 ])

@@ -1,0 +1,50 @@
+"""Predictions for the paper's plate (docs/MODEL.md §11): masses, f and ζ of the first eight
+elastic modes at points #2 and #4 for both arrangements (linearised route), and the FRF
+with and without particles (docs/figures/plate_frf.png). Run: python docs/plate_predictions.py"""
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+
+from pdjax import io
+from pdjax.linear import linear_frf
+from pdjax.material import TUNGSTEN_CARBIDE
+from pdjax.packing import ParticleBed
+from pdjax.plate import paper_plate
+from pdjax.plate_system import (
+    POINT_2,
+    POINT_4,
+    particle_mass,
+    plate_damping,
+    plate_system,
+)
+
+plate = paper_plate(basis_size=12)
+bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)
+freqs = jnp.arange(300.0, 3200.0, 0.5)
+frf = jax.jit(linear_frf)
+curves = {}
+for name in ("empty", "full", "partial"):
+    sys = plate_system(plate, None if name == "empty" else bed, "full" if name == "empty" else name)
+    print(f"{name}: particle mass {float(particle_mass(sys)) * 1e3:.1f} g")
+    for label, m in (("#2", POINT_2), ("#4", POINT_4)):
+        f, z = plate_damping(sys, measurement=m)
+        print(f"  point {label}: f " + " ".join(f"{x:7.1f}" for x in np.asarray(f)))
+        print(f"  point {label}: ζ " + " ".join(f"{x:7.4f}" for x in np.asarray(z)))
+    curves[name] = np.asarray(frf(sys, freqs))
+fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+for ax, (label, m) in zip(axes, (("#2", POINT_2), ("#4", POINT_4))):
+    for name, style in (("empty", "k-"), ("full", "C0-"), ("partial", "C1-")):
+        ax.semilogy(freqs, np.abs(curves[name][m]), style, lw=0.8, label=name)
+    ax.set_ylabel(f"|accelerance| at {label} (m/s²/N)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+axes[-1].set_xlabel("frequency (Hz)")
+axes[0].set_title("Paper's plate, WC 0.5 mm, Θ = 1: linearised model, uncalibrated defaults")
+io.save_figure(fig, os.path.join(os.path.dirname(__file__), "figures", "plate_frf.png"))
