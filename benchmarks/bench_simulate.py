@@ -24,15 +24,15 @@ import sys
 import tempfile
 import time
 
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 import scipy
 from scipy.integrate import solve_ivp
 
 import pdjax  # noqa: F401  (switches JAX to float64 before any array is made)
-import diffrax
-import equinox as eqx
-import jax
-import jax.numpy as jnp
 from pdjax import TUNGSTEN_CARBIDE, ParticleBed
 from pdjax.beam import paper_beam
 from pdjax.excitation import BandLimitedRandom, Harmonic

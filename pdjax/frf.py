@@ -11,7 +11,6 @@ import jax.numpy as jnp
 from pdjax._smooth import safe_sqrt
 from pdjax._validate import check_range
 
-
 _POWERS = {"displacement": 0, "velocity": 1, "acceleration": 2}
 
 
@@ -145,7 +144,8 @@ def ring_down(signal, sample_rate, f_lo, f_hi, upper=0.5, lower=0.01, window=Non
     least squares over the samples after the envelope's peak where it lies between
     ``lower`` and ``upper`` times the peak (clear of the filter's start-up and of the noise
     floor), or over a fixed time ``window`` (t0, t1) in s — fixed windows keep the
-    estimate smooth in the model's parameters, for gradients. **Returns** ``(f_n, zeta)``: σ = −d ln A/dt, ω_d = dφ/dt, ω_n = √(ω_d² + σ²),
+    estimate smooth in the model's parameters, for gradients. **Returns** ``(f_n, zeta)``:
+    σ = −d ln A/dt, ω_d = dφ/dt, ω_n = √(ω_d² + σ²),
     ζ = σ/ω_n.
     """
     check_range(f_hi - f_lo, "f_hi - f_lo", 0.0, lo_open=True, unit="Hz")

@@ -20,7 +20,6 @@ See docs/MODEL.md, "Granular pressure", for the comparison of the three.
 import math
 
 import diffrax
-
 import jax.numpy as jnp
 
 from pdjax._smooth import safe_sqrt

@@ -40,7 +40,9 @@ SLIP_RATE_SMOOTHING = 1e-7
 
 
 class ModalSystem(eqx.Module):
-    """Every array the right-hand side needs: a pure pytree, built by ``modal_system``."""
+    """Every array the right-hand side needs: a pure pytree, built by ``modal_system`` (beam)
+    or ``plate_system.plate_system`` (plate). The first ``rigid_modes`` (static) modes are
+    rigid-body modes with omega 0; the rest are elastic, ascending."""
 
     omega: Float[Array, " k"]  # rad/s, rigid modes 0
     zeta: Float[Array, " k"]
@@ -57,6 +59,7 @@ class ModalSystem(eqx.Module):
     sphere_alpha: Float[Array, " j"]
     contact_smoothing: Float[Array, ""]
     gravity: Float[Array, ""]
+    rigid_modes: int = eqx.field(static=True, default=2)  # leading modes with omega 0 (beam 2, plate 3)
 
     @property
     def num_modes(self):
@@ -67,8 +70,9 @@ class ModalSystem(eqx.Module):
         return self.sphere_mass.shape[0]
 
     def elastic_frequencies_hz(self, count):
-        """Natural frequencies of the first ``count`` elastic modes (after the two rigid), Hz."""
-        return np.asarray(self.omega)[2:2 + count] / (2.0 * math.pi)
+        """Natural frequencies of the first ``count`` elastic modes (after the ``rigid_modes``
+        rigid-body modes), Hz."""
+        return np.asarray(self.omega)[self.rigid_modes:self.rigid_modes + count] / (2.0 * math.pi)
 
     def static_penetration(self):
         """Gravity penetration of each resting sphere, (m g / k)^{2/3}, m."""
@@ -90,7 +94,7 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
                  excitation_x=EXCITATION_X, measurement_x=MEASUREMENT_X, spheres_per_hole: int = 5,
                  restitution=None, contact_modulus=None, pressure_scale=None, shear_nodes: int = 24,
                  slip_rate_smoothing=SLIP_RATE_SMOOTHING, contact_smoothing=CONTACT_SMOOTHING,
-                 gravity=GRAVITY):
+                 gravity=GRAVITY, calibrated=True):
     """Assemble the modal model of ``beam`` with ``bed`` in every hole (``None``: empty).
 
     **Arguments:** ``num_modes`` elastic modes (static); ``zeta`` their structural damping
@@ -99,7 +103,8 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     (static); the closure of the bed — ``restitution`` e and modulus ``contact_modulus``
     (Pa) of the particle–wall contacts, ``pressure_scale`` on the granular pressure
     (1 = gravity, eq. 7') — each defaulting to the shipped calibration
-    (``pdjax.calibration.load()``; the solid WC–steel Hertz modulus is 1.6e11 Pa);
+    (``pdjax.calibration.load()``), or with ``calibrated=False`` to ``PHYSICAL_CLOSURE``
+    (e = 0.6, Hertz modulus of the materials, gravity pressure);
     ``shear_nodes`` Gauss points per hole; smoothing of slip rate (m/s) and contact (m).
     """
     length = beam.length
@@ -111,13 +116,8 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
         zeta = np.concatenate([base, np.full(max(num_modes - base.size, 0), base[-1])])[:num_modes]
     zeta = check_range(jnp.broadcast_to(jnp.asarray(zeta, jnp.float64), (num_modes,)), "zeta", 0.0, 1.0,
                        hi_open=True)
-    if restitution is None or contact_modulus is None or pressure_scale is None:
-        from pdjax.calibration import load  # the shipped fit (docs/MODEL.md §13)
-
-        closure = load()
-        restitution = closure.restitution if restitution is None else restitution
-        contact_modulus = closure.contact_modulus if contact_modulus is None else contact_modulus
-        pressure_scale = closure.pressure_scale if pressure_scale is None else pressure_scale
+    restitution, contact_modulus, pressure_scale = closure_defaults(restitution, contact_modulus, pressure_scale,
+                                                                    calibrated)
     pressure_scale = check_range(pressure_scale, "pressure_scale", 0.0)
     if bed is not None:
         for hole in beam.section.holes:
@@ -125,6 +125,25 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     return _assemble(beam, bed, num_modes, zeta, _traced(excitation_x), measurement_x, spheres_per_hole,
                      _traced(restitution), _traced(contact_modulus), pressure_scale, shear_nodes,
                      _traced(slip_rate_smoothing), _traced(contact_smoothing), _traced(gravity))
+
+
+#: The bed's physical (uncalibrated) closure: e, E_c (None: Hertz value of the materials), scale.
+PHYSICAL_CLOSURE = (0.6, None, 1.0)
+
+
+def closure_defaults(restitution, contact_modulus, pressure_scale, calibrated=True):
+    """Fill the closure parameters left ``None``: from the shipped calibration
+    (``pdjax.calibration.load()``, docs/MODEL.md §13) or, with ``calibrated=False``, from
+    ``PHYSICAL_CLOSURE``."""
+    given = (restitution, contact_modulus, pressure_scale)
+    if calibrated:
+        from pdjax.calibration import load
+
+        closure = load()
+        defaults = (closure.restitution, closure.contact_modulus, closure.pressure_scale)
+    else:
+        defaults = PHYSICAL_CLOSURE
+    return tuple(d if g is None else g for g, d in zip(given, defaults))
 
 
 def _traced(x):
@@ -357,7 +376,7 @@ def simulate_batch(systems: ModalSystem, force, duration, sample_rate=16384.0, r
     check_range(sample_rate, "sample_rate", 0.0, lo_open=True, unit="Hz")
     if max_steps is None:
         count = systems.omega.shape[0]
-        max_steps = max(default_max_steps(jax.tree.map(lambda x: x[i], systems), duration) for i in range(count))
+        max_steps = max(default_max_steps(jax.tree.map(lambda x, i=i: x[i], systems), duration) for i in range(count))
 
     def one(sys):
         return simulate(sys, force, duration, sample_rate, rtol, atol, max_steps, throw=False)

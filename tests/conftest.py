@@ -3,9 +3,9 @@
 Importing pdjax first switches JAX to float64, which every tolerance below relies on.
 """
 
-import pdjax  # noqa: F401  (enables jax_enable_x64 before any array is created)
-
 import jax
+
+import pdjax  # noqa: F401  (enables jax_enable_x64 before any array is created)
 
 assert jax.config.jax_enable_x64, "importing pdjax must enable float64"
 

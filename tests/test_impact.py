@@ -8,11 +8,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import HOLE_RADIUS as R
+
 from pdjax._validate import PdjaxInputError
+from pdjax.impact import CONTACT_SMOOTHING as W
 from pdjax.impact import (
-    CONTACT_SMOOTHING as W,
     contact_force,
     damping_coefficient,
     effective_modulus,

@@ -4,8 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import central_difference
+
 from pdjax._validate import PdjaxInputError
 from pdjax.material import (
     ALUMINIUM,

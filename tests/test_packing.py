@@ -8,10 +8,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import HOLE_RADIUS as R
+from conftest import central_difference
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
-from conftest import HOLE_RADIUS as R, central_difference
 from pdjax._validate import PdjaxInputError
 from pdjax.material import TUNGSTEN_CARBIDE
 from pdjax.packing import (
@@ -50,7 +51,8 @@ def eq3_spacing(psi, r):
     """Eq. (3) solved for s with the paper's printed limits, written out independently."""
     s_max, s_min = 2.0 * r, 2.0 * math.sqrt(6.0) / 3.0 * r
     psi_min, psi_max = math.pi / 6.0, math.pi / (3.0 * math.sqrt(2.0))
-    # (ψ_max - ψ_min)/(s_min - s_max) = (ψ_max - ψ)/(s_min - s)  =>  s = s_min - (ψ_max - ψ)(s_min - s_max)/(ψ_max - ψ_min)
+    # (ψ_max - ψ_min)/(s_min - s_max) = (ψ_max - ψ)/(s_min - s)
+    #   =>  s = s_min - (ψ_max - ψ)(s_min - s_max)/(ψ_max - ψ_min)
     return s_min - (psi_max - psi) * (s_min - s_max) / (psi_max - psi_min)
 
 

@@ -7,8 +7,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import HOLE_RADIUS as R
+
 from pdjax._validate import PdjaxInputError
 from pdjax.material import STEEL, Material
 from pdjax.packing import Hole

@@ -6,8 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import HOLE_RADIUS as R
+from conftest import central_difference
 
-from conftest import HOLE_RADIUS as R, central_difference
 from pdjax.pressure import (
     GRAVITY,
     half_chord,

@@ -6,10 +6,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import BEAM_LENGTH as L
+from conftest import HOLE_DIAMETER, central_difference
+from conftest import HOLE_RADIUS as R
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import BEAM_LENGTH as L, HOLE_DIAMETER, HOLE_RADIUS as R, central_difference
 from pdjax.material import TUNGSTEN_CARBIDE, internal_friction
 from pdjax.packing import Hole, ParticleBed, fill_height, layer_spacing
 from pdjax.pressure import GRAVITY
@@ -194,7 +196,7 @@ def test_grad_vs_fd(diameter, packing):
     mu = float(internal_friction(TUNGSTEN_CARBIDE, diameter))
     e = energy(**point)
     for name, value in (("diameter", diameter), ("packing", packing), ("wall_friction", 0.3)):
-        fd = central_difference(lambda v: energy(**{**point, name: v}), value, 1e-7 * value)
+        fd = central_difference(lambda v, name=name: energy(**{**point, name: v}), value, 1e-7 * value)
         assert g[name] == pytest.approx(fd, rel=1e-5), name
     # μ enters as mu_scale · μ(φ): dE/dμ = (dE/d scale)/μ = E/μ for Coulomb friction
     fd_mu = central_difference(lambda m: energy(**point, mu_scale=m / mu), mu, 1e-7 * mu)
