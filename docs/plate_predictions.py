@@ -1,6 +1,6 @@
 """Predictions for the paper's plate (docs/MODEL.md §11): masses, f and ζ of the first eight
 elastic modes at points #2 and #4 for both arrangements (linearised route), and the FRF
-with and without particles (docs/figures/plate_frf.png). Run: python docs/plate_predictions.py"""
+with and without particles (out/plate/plate_frf.png). Run: python docs/plate_predictions.py"""
 
 import os
 
@@ -46,5 +46,5 @@ for ax, (label, m) in zip(axes, (("#2", POINT_2), ("#4", POINT_4))):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
 axes[-1].set_xlabel("frequency (Hz)")
-axes[0].set_title("Paper's plate, WC 0.5 mm, Θ = 1: linearised model, uncalibrated defaults")
-io.save_figure(fig, os.path.join(os.path.dirname(__file__), "figures", "plate_frf.png"))
+axes[0].set_title("Paper's plate, WC 0.5 mm, Θ = 1: calibrated linearised model")
+io.save_figure(fig, os.path.join("out", "plate", "plate_frf.png"))

@@ -31,6 +31,7 @@ import optax
 from pdjax import paper
 from pdjax.beam import Beam, paper_beam
 from pdjax.damping import mode_bands
+from pdjax.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
 from pdjax.impact import _restitution_table
 from pdjax.linear import linear_damping
 from pdjax.material import TUNGSTEN_CARBIDE
@@ -41,8 +42,8 @@ from pdjax.simulate import modal_system
 SETTINGS = {
     "num_modes": 6,  # elastic modes in the model; five are reported
     "spheres_per_hole": 5,
-    "force_rms_n": 0.5,  # test level: random force over 0-6.4 kHz, N RMS
-    "band_hz": 6400.0,
+    "force_rms_n": TEST_FORCE_RMS,  # test level: random force over 0-6.4 kHz, N RMS
+    "band_hz": TEST_BAND_HZ,
     "resolution_hz": 1.0,
     "iterations": 4,  # fixed-point passes of the shear linearisation
 }

@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax.excitation import BandLimitedRandom
+from pdjax.excitation import TEST_BAND_HZ, TEST_FORCE_RMS, BandLimitedRandom
 from pdjax.frf import half_power, half_power_fit, welch_h1
 from pdjax.simulate import ModalSystem, default_max_steps, simulate
 
@@ -43,15 +43,16 @@ class DampingEstimate(eqx.Module):
     response: object
 
 
-def frf_damping(sys: ModalSystem, modes=5, force_rms=10.0, band_hz=6400.0, resolution_hz=1.0, averages=2,
-                transient=0.3, method="periodic", peak="fit", measurement=0, seed=0, sample_rate=16384.0,
+def frf_damping(sys: ModalSystem, modes=5, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, resolution_hz=1.0,
+                averages=2, transient=0.3, method="periodic", peak="fit", measurement=0, seed=0, sample_rate=16384.0,
                 rtol=1e-6, max_steps=None, progress=False):
     """Simulate the paper's test and extract each mode's damping from the H1 accelerance.
 
     **Arguments:** ``modes`` elastic modes to report; ``force_rms`` N and ``band_hz`` of the
-    random force (paper: 10 N, 6.4 kHz); ``resolution_hz`` line spacing; ``averages``
-    segments; ``transient`` s discarded first; ``method`` "periodic" (random-phase
-    multisine of period 1/resolution, whole periods, no window: no leakage, the default) or
+    random force (default: the modelled test's 0.5 N to 6.4 kHz,
+    ``excitation.TEST_FORCE_RMS``); ``resolution_hz`` line spacing; ``averages`` segments;
+    ``transient`` s discarded first; ``method`` "periodic" (random-phase multisine
+    of period 1/resolution, whole periods, no window: no leakage, the default) or
     "random" (the experiment's continuous random force, Hann windows, 50 % overlap);
     ``peak`` "fit" (half-power bandwidth of a least-squares single-mode fit, robust to the
     line scatter of a non-linear response; default) or "lines" (interpolated line

@@ -15,6 +15,11 @@ from jaxtyping import Array, Float
 
 from pdjax._validate import check_range
 
+#: The modelled test's level: random force RMS over 0–``TEST_BAND_HZ``, N. The paper gives
+#: none; at this level the beds stay seated (docs/MODEL.md §13), and the calibration holds.
+TEST_FORCE_RMS = 0.5
+TEST_BAND_HZ = 6400.0
+
 
 class Harmonic(eqx.Module):
     """F(t) = amplitude · sin(2π f t). ``amplitude`` N, ``frequency`` Hz."""

@@ -20,6 +20,7 @@ import math
 import jax.numpy as jnp
 
 from pdjax.damping import mode_bands
+from pdjax.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
 from pdjax.frf import half_power_fit
 from pdjax.impact import resting_contact
 from pdjax.simulate import ModalSystem
@@ -65,7 +66,7 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
     return w, solve(damping + shear), shear, damping, psd
 
 
-def linear_frf(sys: ModalSystem, freqs, force_rms=10.0, band_hz=6400.0, iterations=6):
+def linear_frf(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
     """Accelerance at the measurement points, (m/s²)/N, shape (points, lines).
 
     **Arguments:** ``freqs`` evenly spaced lines (Hz) covering the band where the response
@@ -76,7 +77,7 @@ def linear_frf(sys: ModalSystem, freqs, force_rms=10.0, band_hz=6400.0, iteratio
     return -(w**2) * (x[:, :sys.num_modes] @ sys.phi_measure).T
 
 
-def linear_dissipation(sys: ModalSystem, freqs, force_rms=10.0, band_hz=6400.0, iterations=6):
+def linear_dissipation(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
     """Mean power (W) dissipated by each mechanism under the random force of ``linear_frf``:
     ``{"structural", "shear", "impact"}`` (impact: the spheres' contact damping), from
     ∫ S_F v̄ᵀ C v df over the lines."""
