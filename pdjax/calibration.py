@@ -107,8 +107,10 @@ def predict(closure: Closure, keys, beam: Beam | None = None, material=TUNGSTEN_
     """
     beam = paper_beam() if beam is None else beam
     bands = _bands(beam) if bands is None else bands
-    diameters, packings = _configs(keys)
+    return _predict(closure, *_configs(keys), beam, bands, material)
 
+
+def _predict(closure, diameters, packings, beam, bands, material=TUNGSTEN_CARBIDE):
     def one(diameter, packing):
         sys = closure.system(beam, ParticleBed(material, diameter, packing))
         return linear_damping(sys, resolution_hz=SETTINGS["resolution_hz"], bands=bands,
@@ -118,10 +120,40 @@ def predict(closure: Closure, keys, beam: Beam | None = None, material=TUNGSTEN_
     return jax.vmap(one)(diameters, packings)
 
 
-def residuals(theta, keys, measured, beam, bands):
-    """log10(ζ_pred/ζ_exp) for every value, flattened (predictions clipped to [1e-5, 0.5])."""
-    zeta = predict(from_unconstrained(theta), keys, beam, bands=bands)
+def residuals(theta, diameters, packings, measured, beam, bands):
+    """log10(ζ_pred/ζ_exp) for every value, flattened (predictions clipped to [1e-5, 0.5]);
+    ``diameters`` (m), ``packings`` and ``measured`` (configurations, 5) are arrays."""
+    zeta = _predict(from_unconstrained(theta), diameters, packings, beam, bands)
     return (jnp.log10(jnp.clip(zeta, 1e-5, 0.5)) - jnp.log10(measured)).ravel()
+
+
+@functools.cache
+def _paper_fit_functions():
+    """Jitted L-BFGS step and residual Jacobian on the paper's beam, built once: the data
+    are arguments, so refits on other subsets of the same size reuse the compilation."""
+    beam = paper_beam()
+    bands = _bands(beam)
+    optimiser = optax.lbfgs()
+
+    def loss(theta, *data):
+        return jnp.mean(residuals(theta, *data, beam, bands) ** 2)
+
+    value_and_grad = optax.value_and_grad_from_state(loss)
+
+    @jax.jit
+    def step(theta, state, data):
+        value, grad = value_and_grad(theta, *data, state=state)
+        updates, state = optimiser.update(grad, state, theta, value=value, grad=grad,
+                                          value_fn=lambda t: loss(t, *data))
+        return optax.apply_updates(theta, updates), state, value
+
+    def jacobian(theta, data):  # eager: jacfwd of this under jit deadlocks on equinox's host callbacks
+        def res(t):
+            return residuals(t, *data, beam, bands)
+
+        return res(theta), jax.jacfwd(res)(theta)
+
+    return optimiser, step, jacobian
 
 
 class Fit(eqx.Module):
@@ -163,30 +195,13 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
     if missing:
         raise ValueError(f"keys {missing} have no measured values (withheld or unknown); "
                          f"allowed: {sorted(table)}")
-    measured = jnp.array([table[k] for k in keys])
-    beam = paper_beam()
-    bands = _bands(beam)
-
-    def res(theta):
-        return residuals(theta, keys, measured, beam, bands)
-
-    def loss(theta):
-        return jnp.mean(res(theta) ** 2)
-
-    optimiser = optax.lbfgs()
-    value_and_grad = optax.value_and_grad_from_state(loss)
-
-    @jax.jit
-    def step(theta, state):
-        value, grad = value_and_grad(theta, state=state)
-        updates, state = optimiser.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
-        return optax.apply_updates(theta, updates), state, value
-
+    data = (*_configs(keys), jnp.array([table[k] for k in keys]))
+    optimiser, step, jacobian = _paper_fit_functions()
     theta = to_unconstrained(default_start() if start is None else start)
     state = optimiser.init(theta)
     clock, previous, steps = time.time(), math.inf, 0
     for steps in range(1, max_steps + 1):
-        theta, state, value = step(theta, state)
+        theta, state, value = step(theta, state, data)
         value = float(value)
         if progress is not None:
             progress(steps, value, time.time() - clock)
@@ -195,14 +210,13 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
         if previous - value < tol:
             break
         previous = value
-    jac = jax.jacfwd(res)(theta)
-    r = res(theta)
+    r, jac = jacobian(theta, data)
     dof = max(r.size - theta.size, 1)
     covariance = jnp.sum(r**2) / dof * jnp.linalg.inv(jac.T @ jac)
     return Fit(from_unconstrained(theta), theta, jnp.mean(r**2), covariance, steps, keys)
 
 
-def leave_one_out(fit: Fit, max_steps=20, progress=None):
+def leave_one_out(fit: Fit, max_steps=12, tol=1e-6, progress=None):
     """Refit without each configuration in turn (from ``fit``'s closure) and predict it.
 
     **Returns** {key: [ζ modes 1–5]} of out-of-sample predictions.
@@ -210,7 +224,7 @@ def leave_one_out(fit: Fit, max_steps=20, progress=None):
     out = {}
     for i, key in enumerate(fit.keys):
         rest = [k for k in fit.keys if k != key]
-        sub = calibrate(rest, start=fit.closure, max_steps=max_steps)
+        sub = calibrate(rest, start=fit.closure, max_steps=max_steps, tol=tol)
         out[key] = [float(z) for z in np.asarray(predict(sub.closure, [key]))[0]]
         if progress is not None:
             progress(i + 1, len(fit.keys), key)
@@ -262,3 +276,37 @@ def _shipped_text():
 
 def _shipped():
     return json.loads(_shipped_text())
+
+
+def main(argv=None):
+    """``python -m pdjax.calibration [--leave-one-out] [--out FILE] [--max-steps N]``: refit
+    and write the record (run with ``EQX_ON_ERROR=nan``, as ``optimise/calibrate.py`` and
+    ``pdjax reproduce --recalibrate`` do)."""
+    import argparse
+    import sys
+
+    from pdjax import io
+
+    parser = argparse.ArgumentParser(prog="python -m pdjax.calibration", description=main.__doc__.splitlines()[0])
+    parser.add_argument("--leave-one-out", action="store_true", help="also refit without each configuration")
+    parser.add_argument("--out", default="pdjax/data/calibration.json", help="where to write the record")
+    parser.add_argument("--max-steps", type=int, default=40, help="L-BFGS steps at most (default 40)")
+    args = parser.parse_args(argv)
+    clock = time.time()
+
+    def say(text):
+        print(text, file=sys.stderr, flush=True)
+
+    fit = calibrate(max_steps=args.max_steps, progress=lambda s, v, t: say(f"  step {s:2d}  loss {v:.6f}  {t:.0f} s"))
+    say(f"closure {to_json(fit)['closure']}  std {fit.std()}")
+    loo = None
+    if args.leave_one_out:
+        loo = leave_one_out(fit, progress=lambda i, n, k: say(f"  leave-one-out [{i}/{n}] without {k}"))
+    rec = to_json(fit, loo, seconds=round(time.time() - clock, 1))
+    io.write_json(args.out, rec)
+    say(f"score {rec['score']}" + (f"  leave-one-out {rec['leave_one_out']['score']}" if loo else ""))
+    say(f"wrote {args.out} in {time.time() - clock:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -5,6 +5,7 @@ trends, a CSV and the figures (Figs. 17–20, damping per mode, parity).
 
 import math
 import os
+import subprocess
 import sys
 import time
 
@@ -188,15 +189,22 @@ def reproduce(out_dir="out/reproduce", recalibrate=False, leave_one_out=False, p
     say = progress or (lambda text: None)
     record = calibration.record()
     if recalibrate:
+        # A fresh process with EQX_ON_ERROR=nan: repeated jitted fits deadlock on equinox's host
+        # callbacks otherwise (docs/MODEL.md §13).
         say("calibrating the closure (L-BFGS over the visible Table-4 values) ...")
-        fit = calibration.calibrate(progress=lambda s, v, t: say(f"  step {s:2d}  loss {v:.5f}  {t:.0f} s"))
-        loo = None
+        path = os.path.join(out_dir, "calibration.json")
+        command = [sys.executable, "-m", "pdjax.calibration", "--out", path]
         if leave_one_out:
-            say("leave-one-configuration-out refits ...")
-            loo = calibration.leave_one_out(fit, progress=lambda i, n, k: say(f"  [{i}/{n}] without {k}"))
-        record = calibration.to_json(fit, loo, seconds=time.time() - clock)
-        io.write_json(os.path.join(out_dir, "calibration.json"), record)
-        closure = fit.closure
+            command.append("--leave-one-out")
+        proc = subprocess.Popen(command, env={**os.environ, "EQX_ON_ERROR": "nan"}, stderr=subprocess.PIPE, text=True)
+        tail = []
+        for line in proc.stderr:
+            tail = (tail + [line.rstrip()])[-5:]
+            say(line.rstrip())
+        if proc.wait() != 0:
+            raise RuntimeError("calibration failed: " + (tail[-1] if tail else f"exit status {proc.returncode}"))
+        record = calibration.record(path)
+        closure = calibration.load(path)
     else:
         closure = calibration.load()
     loo = {tuple(row[:2]): row[2] for row in record.get("leave_one_out", {}).get("predictions", [])}

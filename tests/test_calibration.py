@@ -120,12 +120,15 @@ def test_linearised_route_agrees_with_the_time_domain_simulation():
     (the spheres stay seated there: docs/MODEL.md §13)."""
     beam = paper_beam()
     s = calibration.SETTINGS
-    sys_ = CLOSURE.system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0))
-    _, z_lin = linear_damping(sys_, resolution_hz=1.0, force_rms=s["force_rms_n"], iterations=s["iterations"])
-    est = frf_damping(sys_, force_rms=s["force_rms_n"], resolution_hz=1.0, averages=2)
+    sys_ = CLOSURE.system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=4)
+    _, z_lin = linear_damping(sys_, modes=3, resolution_hz=1.0, force_rms=s["force_rms_n"],
+                              iterations=s["iterations"])
+    # a short record (one 0.5 s period after 0.1 s): 2 Hz lines still resolve mode 1's 6 Hz bandwidth
+    est = frf_damping(sys_, modes=3, force_rms=s["force_rms_n"], resolution_hz=2.0, averages=1, transient=0.1)
     ratio = np.asarray(est.zeta) / np.asarray(z_lin)
-    assert np.all(np.abs(np.log(ratio)) < math.log(1.25)), ratio
-    assert est.response.ok
+    assert np.all(np.abs(np.log(ratio)) < math.log(1.15)), ratio
+    ledger = {k: float(v[-1]) for k, v in est.response.ledger.items()}
+    assert 0.1 < ledger["shear"] / ledger["impact"] < 10.0  # both mechanisms at work at full packing
 
 
 def test_record_is_json_with_units():

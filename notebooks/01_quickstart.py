@@ -1,0 +1,92 @@
+# %% [markdown]
+# # pdjax quickstart: the paper's beam, empty and filled
+#
+# A percent-format notebook (open it in Jupyter with jupytext, or run it as a script).
+# Set `PDJAX_NOTEBOOK_SMALL=1` for the reduced version the test suite runs (fewer modes,
+# coarser lines, a shorter simulation). Figures go to `out/notebooks/`.
+
+# %%
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+import pdjax  # noqa: F401  (switches JAX to float64)
+from pdjax import calibration, io
+from pdjax.beam import paper_beam
+from pdjax.damping import frf_damping
+from pdjax.linear import linear_damping, linear_frf
+from pdjax.material import TUNGSTEN_CARBIDE
+from pdjax.packing import ParticleBed, particle_mass
+
+SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
+OUT = os.path.join("out", "notebooks")
+
+# %% [markdown]
+# The beam: 500 × 50 × 15 mm steel, three 6 mm holes, its modulus calibrated to the measured
+# solid-beam frequencies. The bed: tungsten carbide, 0.5 mm, packing Θ = 90 %.
+
+# %%
+beam = paper_beam()
+bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 0.9)
+mass = sum(float(particle_mass(bed, h)) for h in beam.section.holes)
+print(f"particle mass {mass * 1e3:.0f} g on a {float(beam.mass_per_length * beam.length):.3f} kg beam")
+print("shipped closure:", calibration.record()["closure"])
+
+# %% [markdown]
+# `modal_system` assembles the modal model (a pytree of arrays). Its closure parameters
+# default to the shipped calibration (docs/MODEL.md §13).
+
+# %%
+modes = 4 if SMALL else 6
+empty = calibration.load().system(beam, None, num_modes=modes)
+filled = calibration.load().system(beam, bed, num_modes=modes)
+print("elastic frequencies (Hz):", np.round(empty.elastic_frequencies_hz(modes), 1))
+
+# %% [markdown]
+# The calibrated prediction: the linearised model's accelerance at measurement point #1,
+# and the half-power damping of each mode.
+
+# %%
+count = 3 if SMALL else 5
+f_empty, z_empty = linear_damping(empty, modes=count)
+f_filled, z_filled = linear_damping(filled, modes=count)
+for k in range(count):
+    print(f"mode {k + 1}: {float(f_filled[k]):7.1f} Hz  zeta empty {float(z_empty[k]):.4f}  "
+          f"filled {float(z_filled[k]):.4f}")
+
+# %%
+freqs = np.arange(150.0, 2400.0 if SMALL else 5200.0, 1.0)
+fig, ax = plt.subplots(figsize=(8, 4))
+for label, s in (("empty holes", empty), ("0.5 mm WC, Θ = 90 %", filled)):
+    ax.semilogy(freqs, np.abs(np.asarray(linear_frf(s, freqs)[0])), lw=0.8, label=label)
+ax.set(xlabel="frequency (Hz)", ylabel="|accelerance| (m/s²/N)", title="Point #1, linearised model")
+ax.legend()
+io.save_figure(fig, os.path.join(OUT, "01_frf.png"))
+
+# %% [markdown]
+# The same test simulated in the time domain (diffrax): random force, H1 accelerance,
+# half-power fit. At the modelled test level the two routes agree (docs/MODEL.md §13).
+
+# %%
+est = frf_damping(filled, modes=count, resolution_hz=4.0 if SMALL else 1.0, averages=1 if SMALL else 2,
+                  transient=0.05 if SMALL else 0.3)
+print("time-domain zeta:", np.round(np.asarray(est.zeta), 4))
+print("energy dissipated (J):", {k: f"{float(v[-1]):.3e}" for k, v in est.response.ledger.items()})
+
+# %% [markdown]
+# Damping per mode, empty and filled, on one chart.
+
+# %%
+fig, ax = plt.subplots(figsize=(6, 4))
+idx = np.arange(1, count + 1)
+ax.semilogy(idx, np.asarray(z_empty), "o-", label="empty")
+ax.semilogy(idx, np.asarray(z_filled), "s-", label="filled (linearised)")
+ax.semilogy(idx, np.asarray(est.zeta), "^", label="filled (time domain)")
+ax.set(xlabel="mode", ylabel="ζ", title="Modal damping, 0.5 mm WC, Θ = 90 %")
+ax.legend()
+io.save_figure(fig, os.path.join(OUT, "01_damping.png"))
+assert np.all(np.asarray(z_filled) > np.asarray(z_empty) * 0.9)
