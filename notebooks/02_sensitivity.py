@@ -68,13 +68,16 @@ elasticity = jac * np.asarray(x0)[None, :] / z0[:, None]
 print("zeta:", np.round(z0, 5))
 
 # %% [markdown]
-# Finite-difference check of every column (relative step 1e-4; one-sided for `fill_end`).
+# Finite-difference check of every column (relative step 1e-6; one-sided for `fill_end`).
+# The step is small on purpose: the half-power fit picks the lines above half power, and a
+# line entering or leaving that set is a small jump in ζ, which a coarse difference
+# (1e-4) can straddle; `jacfwd` is the derivative of the smooth piece the design sits on.
 
 # %%
 f = jax.jit(zeta)
 worst = 0.0
 for i, n in enumerate(names):
-    h = 1e-4 * abs(float(x0[i]))
+    h = 1e-6 * abs(float(x0[i]))
     e = jnp.zeros(len(names)).at[i].set(h)
     if n == "fill_end":
         fd = (np.asarray(f(x0)) - np.asarray(f(x0 - e))) / h
