@@ -181,6 +181,38 @@ def _simulate(args):
     print("energy (J): " + ", ".join(f"{k} {v:.4e}" for k, v in ledger.items()))
 
 
+def _segment(args):
+    from pdjax import io
+    from pdjax._validate import check_range
+    from pdjax.segment import FREQUENCY_RANGE, GAMMA_RANGE, segment_dissipation
+
+    check_range(args.frequency_hz, "frequency", *FREQUENCY_RANGE, unit="Hz")
+    check_range(args.gamma, "gamma (peak wall acceleration / g)", *GAMMA_RANGE, lo_open=True)
+    check_range(args.hole_diameter_mm * 1e-3, "hole diameter", 0.0, lo_open=True, unit="m")
+    check_range(args.hole_diameter_mm - args.diameter_mm, "hole diameter - particle diameter", 0.0, lo_open=True,
+                unit="mm")
+    modulus = None if args.contact_modulus is None else check_range(args.contact_modulus, "contact modulus", 0.0,
+                                                                    lo_open=True, unit="Pa")
+    if args.cycles < 10:
+        raise ValueError(f"cycles = {args.cycles} is outside the allowed range [10, inf)")
+    bed = _bed(args)
+    r = segment_dissipation(bed, args.frequency_hz, args.gamma, hole_diameter=args.hole_diameter_mm * 1e-3,
+                            restitution=args.restitution, contact_modulus=modulus, cycles=args.cycles,
+                            average_cycles=args.cycles // 2)
+    config = {k: v for k, v in vars(args).items() if k not in ("func", "json", "config")}
+    out = {**r, "frequency_hz": args.frequency_hz, "gamma": args.gamma, "diameter_mm": args.diameter_mm,
+           "packing": args.packing, "material": args.material, **io.provenance(config)}
+    if args.json:
+        print(json.dumps(out))
+        return
+    print(f"hole segment, {args.diameter_mm} mm {args.material}, packing {args.packing}, wall vibrated at "
+          f"{args.frequency_hz} Hz, {args.gamma} g (amplitude {r['amplitude_m'] * 1e9:.1f} nm)")
+    print(f"dissipation per cycle per metre: {r['dissipation_per_cycle_per_m']:.4e} J/m "
+          f"(impact {r['mechanisms']['impact']:.4e}, shear {r['mechanisms']['shear']:.1e}: a rigid translation "
+          "does not shear the layers)")
+    print(f"effective in-phase mass: {r['effective_mass_per_m']:.4f} kg/m (bed {r['bed_mass_per_m']:.4f} kg/m)")
+
+
 def _modes(args):
     import numpy as np
 
@@ -255,6 +287,23 @@ def build_parser():
                    help="solver step budget (default: 100 steps per period of the fastest mode or contact)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_simulate)
+
+    p = sub.add_parser("segment", help="dissipation per cycle per metre of a hole segment whose wall is vibrated "
+                                      "across the hole (reduced model; DEM reference in validation/dem)")
+    p.add_argument("--config", metavar="FILE.toml", help="TOML file of option values")
+    p.add_argument("--diameter-mm", type=float, default=0.5, help="particle diameter, mm (default 0.5)")
+    p.add_argument("--packing", type=float, default=1.0, help="volumetric packing ratio Θ in (0, 1] (default 1)")
+    p.add_argument("--material", default="tungsten_carbide",
+                   help="tungsten_carbide (default), stainless_steel or aluminium")
+    p.add_argument("--frequency-hz", type=float, required=True, help="wall vibration frequency f, Hz")
+    p.add_argument("--gamma", type=float, required=True, help="peak wall acceleration Γ = A(2πf)²/g")
+    p.add_argument("--hole-diameter-mm", type=float, default=6.0, help="hole diameter, mm (default 6)")
+    p.add_argument("--restitution", type=float, default=0.6, help="equivalent-sphere restitution (default 0.6)")
+    p.add_argument("--contact-modulus", type=float, default=None,
+                   help="equivalent-sphere contact modulus E*, Pa (default: Hertz particle-steel value)")
+    p.add_argument("--cycles", type=int, default=120, help="periods simulated; the last half is averaged")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_segment)
 
     p = sub.add_parser("modes", help="natural frequencies of the drilled structure with empty holes")
     p.add_argument("--structure", default="beam", help="beam (the paper's test beam) or plate (its test plate)")
