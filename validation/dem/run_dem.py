@@ -5,6 +5,8 @@ Usage (from the repository root; runs one LIGGGHTS job at a time, single-threade
 
     PYTHONPATH=. python validation/dem/run_dem.py settle   DIAM_MM THETA
     PYTHONPATH=. python validation/dem/run_dem.py vibrate  DIAM_MM THETA FREQ_HZ GAMMA [--modulus E]
+                                                  [--friction MU] [--restitution E]
+    PYTHONPATH=. python validation/dem/run_dem.py reanalyse      # redo analysis from out/ series
     PYTHONPATH=. python validation/dem/run_dem.py collect        # -> pdjax/data/dem_segment.json
 
 Work files (restarts, dumps, logs, time series) go to validation/dem/out/ (not committed).
@@ -26,7 +28,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 OUT = os.path.join(HERE, "out")
 RESULTS = os.path.join(HERE, "runs")
 DATA = os.path.join(HERE, "..", "..", "pdjax", "data", "dem_segment.json")
-DECKS = ("in.common", "in.settle", "in.vibrate", "cylinder_stl.py", "run_dem.py")
+DECKS = ("in.common", "in.settle", "in.vibrate", "cylinder_stl.py")
 
 G = 9.81
 RHO = 16300.0
@@ -64,10 +66,12 @@ def liggghts(deck, variables, log):
     cmd += ["-in", deck]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=HERE, env=env, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=HERE, env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
-    if proc.returncode != 0 or "ERROR" in open(log).read():
-        tail = [ln for ln in open(log).read().splitlines() if "ERROR" in ln] or proc.stdout.splitlines()[-5:]
+    with open(log) as f:
+        text = f.read()
+    if proc.returncode != 0 or "ERROR" in text:
+        tail = [ln for ln in text.splitlines() if "ERROR" in ln] or proc.stdout.splitlines()[-5:]
         raise RuntimeError(f"liggghts failed ({deck}): {' | '.join(tail)}")
     return wall
 
@@ -103,7 +107,7 @@ def bed_geometry(dump, diameter):
     theta = filled / (math.pi * radius**2)
     volume = np.sum(4.0 / 3.0 * math.pi * r**3)
     psi = volume / (theta * math.pi * radius**2 * length)
-    return {"count": int(len(x)), "theta": float(theta), "psi": float(psi),
+    return {"count": len(x), "theta": float(theta), "psi": float(psi),
             "mass_per_m": float(m.sum() / length), "z_cm": float(np.sum(m * z) / m.sum())}
 
 
@@ -136,46 +140,74 @@ def wall_motion(t, amplitude, omega):
 
 
 def analyse(series, dt, nav, step0, amplitude, frequency, mass, length, skip_fraction=0.35):
-    """Per-cycle dissipation by two routes, effective mass, from the averaged time series."""
+    """Per-cycle energy balance of the bed from the averaged time series (per metre of hole).
+
+    Dissipation in the steady state = the wall's work on the bed per cycle, by two routes:
+    (a) ∫F_w v_w dt with F_w from the mesh force; (b) from the bed's momentum,
+    F_w = M dv_cm/dt + M g, so W = [M v_cm v_w] − ∫M v_cm a_w dt + M g [z_w]. The bed's
+    energy change per cycle (kinetic + M g z_cm) is reported beside it: a slowly settling
+    bed releases potential energy that is dissipated too but is not caused by the cycle.
+    """
     step, fz, vz, zc, kt, kr = series.T
     t = (step - step0 - 0.5 * (nav - 1)) * dt  # centre of each averaging window
     omega = 2 * math.pi * frequency
     period = 1.0 / frequency
     _, vw, aw = wall_motion(t, amplitude, omega)
     force = -fz  # wall on bed (fz: bed on mesh)
+    energy = kt + kr + mass * G * zc
     cycles = int(math.floor(t[-1] / period))
     first = max(1, int(math.ceil(skip_fraction * cycles)))
-    per_a, per_b, windows = [], [], []
+    per_a, per_b, per_e, windows = [], [], [], []
+    h = dt * nav
     for k in range(first, cycles):
         sel = (t >= k * period) & (t < (k + 1) * period)
-        ts = t[sel]
-        h = dt * nav
-        work_a = np.sum(force[sel] * vw[sel]) * h
-        # momentum route: F = M dv_cm/dt + M g  =>  W = [M v v_w] - ∫ M v a_w dt + M g [z_w]
         t0, t1 = k * period, (k + 1) * period
         v0, v1 = np.interp(t0, t, vz), np.interp(t1, t, vz)
         zw0, vw0, _ = wall_motion(t0, amplitude, omega)
         zw1, vw1, _ = wall_motion(t1, amplitude, omega)
-        work_b = mass * (v1 * vw1 - v0 * vw0) - mass * np.sum(vz[sel] * aw[sel]) * h + mass * G * (zw1 - zw0)
-        energy = kt + kr + mass * G * zc
-        d_energy = np.interp(t1, t, energy) - np.interp(t0, t, energy)
-        per_a.append((work_a - d_energy) / length)
-        per_b.append((work_b - d_energy) / length)
+        per_a.append(np.sum(force[sel] * vw[sel]) * h / length)
+        per_b.append((mass * (v1 * vw1 - v0 * vw0) - mass * np.sum(vz[sel] * aw[sel]) * h
+                      + mass * G * (zw1 - zw0)) / length)
+        per_e.append((np.interp(t1, t, energy) - np.interp(t0, t, energy)) / length)
         windows.append(sel)
-    per_a, per_b = np.array(per_a), np.array(per_b)
+    per_a, per_b, per_e = np.array(per_a), np.array(per_b), np.array(per_e)
     steady = np.any(windows, axis=0)
     m_eff = np.sum(force[steady] * aw[steady]) / np.sum(aw[steady] ** 2) / length
     n = len(per_a)
+
+    def se(x):
+        return float(x.std(ddof=1) / math.sqrt(n))
+
     return {
         "cycles_total": cycles, "cycles_used": n,
-        "dissipation_wall_force": float(per_a.mean()), "stderr_wall_force": float(per_a.std(ddof=1) / math.sqrt(n)),
-        "dissipation_momentum": float(per_b.mean()), "stderr_momentum": float(per_b.std(ddof=1) / math.sqrt(n)),
+        "dissipation_wall_force": float(per_a.mean()), "stderr_wall_force": se(per_a),
+        "dissipation_momentum": float(per_b.mean()), "stderr_momentum": se(per_b),
+        "bed_energy_change_per_cycle": float(per_e.mean()),
+        "dissipation_including_settling": float((per_a - per_e).mean()),
+        "z_cm_drift_m": float(np.interp(cycles * period, t, zc) - np.interp(first * period, t, zc)),
         "per_cycle_wall_force": [float(x) for x in per_a],
         "effective_mass_per_m": float(m_eff), "bed_mass_per_m": float(mass / length),
     }
 
 
-def vibrate(diameter_mm, theta, frequency, gamma, modulus=MODULUS, cycles=None):
+def reanalyse():
+    """Recompute every runs/*.json from its time series in out/ (after a change of analysis)."""
+    for name in sorted(os.listdir(RESULTS)):
+        path = os.path.join(RESULTS, name)
+        with open(path) as f:
+            r = json.load(f)
+        series = np.loadtxt(os.path.join(OUT, name[:-5] + ".txt"), comments="#")
+        nav = 5
+        length = r["segment_length_m"]
+        r.update(analyse(series, r["timestep_s"], nav, series[0, 0] - nav, r["amplitude_m"], r["frequency_hz"],
+                         r["bed_mass_per_m"] * length, length))
+        with open(path, "w") as f:
+            json.dump(r, f, indent=1)
+    print(f"reanalysed {len(os.listdir(RESULTS))} runs")
+
+
+def vibrate(diameter_mm, theta, frequency, gamma, modulus=MODULUS, cycles=None, friction=FRICTION,
+            restitution=RESTITUTION):
     d = diameter_mm * 1e-3
     base = os.path.join(OUT, tag(diameter_mm, theta))
     with open(base + "_bed.json") as f:
@@ -187,8 +219,10 @@ def vibrate(diameter_mm, theta, frequency, gamma, modulus=MODULUS, cycles=None):
     steps = int(round(cycles / frequency / dt))
     nav = 5
     run = f"{tag(diameter_mm, theta)}_f{frequency:g}_G{gamma:g}_E{modulus:.3g}"
+    if friction != FRICTION or restitution != RESTITUTION:
+        run += f"_mu{friction:g}_e{restitution:g}"
     series_file = os.path.join(OUT, run + ".txt")
-    variables = {"E": modulus, "nu": NU, "e": RESTITUTION, "mu": FRICTION, "dt": dt, "stl": stl_path(d),
+    variables = {"E": modulus, "nu": NU, "e": restitution, "mu": friction, "dt": dt, "stl": stl_path(d),
                  "rfile": base + ".restart", "A": amplitude, "T": 1.0 / frequency, "steps": steps, "nav": nav,
                  "ofile": series_file, "d": d}
     wall = liggghts("in.vibrate", variables, os.path.join(OUT, run + ".log"))
@@ -198,7 +232,7 @@ def vibrate(diameter_mm, theta, frequency, gamma, modulus=MODULUS, cycles=None):
     res = analyse(series, dt, nav, step0, amplitude, frequency, mass, segment_length(d))
     res.update({"diameter_mm": diameter_mm, "theta_nominal": theta, "theta": bed["theta"], "psi": bed["psi"],
                 "count": bed["count"], "frequency_hz": frequency, "gamma": gamma, "amplitude_m": amplitude,
-                "modulus_pa": modulus, "timestep_s": dt, "steps": steps, "wall_s": wall,
+                "modulus_pa": modulus, "friction": friction, "restitution": restitution, "timestep_s": dt, "steps": steps, "wall_s": wall,
                 "wall_s_per_ms": wall / (steps * dt * 1e3), "segment_length_m": segment_length(d)})
     os.makedirs(RESULTS, exist_ok=True)
     with open(os.path.join(RESULTS, run + ".json"), "w") as f:
@@ -217,21 +251,33 @@ def deck_hash():
     return h.hexdigest()[:16]
 
 
+def file_hash(path):
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()[:16]
+
+
 def collect():
-    version = subprocess.run(["liggghts", "-in", "/dev/null"], capture_output=True, text=True).stdout.splitlines()
+    version = subprocess.run(["liggghts", "-log", "none", "-in", "/dev/null"], capture_output=True, text=True,
+                             check=False).stdout.splitlines()
     version = next((ln for ln in version if "LIGGGHTS" in ln), "LIGGGHTS-PUBLIC 3.8.0")
-    dpkg = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "liggghts"], capture_output=True, text=True).stdout
+    dpkg = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "liggghts"], capture_output=True, text=True,
+                          check=False).stdout
     points = []
     for name in sorted(os.listdir(RESULTS)):
         with open(os.path.join(RESULTS, name)) as f:
             r = json.load(f)
+        r.setdefault("friction", FRICTION)  # runs before the --friction/--restitution options
+        r.setdefault("restitution", RESTITUTION)
         points.append(r)
     data = {
         "description": "LIGGGHTS DEM reference: periodic segment of a horizontal 6 mm hole filled with WC spheres, "
                        "wall vibrated across the hole z = A sin(2 pi f t); energy dissipated per cycle per metre "
-                       "of hole (J/m) after the transient, by the wall-force route and the bed-momentum route, "
-                       "mean and standard error over cycles; effective in-phase mass per metre (kg/m).",
+                       "of hole (J/m) after the transient = the wall's work on the bed per cycle, by the "
+                       "wall-force route and the bed-momentum route, mean and standard error over cycles; the "
+                       "bed's own energy change per cycle (settling) beside it; effective in-phase mass per "
+                       "metre (kg/m).",
         "engine": version.strip(), "debian_package": f"liggghts {dpkg}", "deck_sha256_16": deck_hash(),
+        "driver_sha256_16": file_hash(__file__),
         "parameters": {"hole_diameter_m": 2 * HOLE_RADIUS, "particle_density": RHO, "poisson": NU,
                        "restitution": RESTITUTION, "friction": FRICTION, "default_modulus_pa": MODULUS,
                        "contact": "pair_style gran model hertz tangential history (Hertz-Mindlin)",
@@ -253,7 +299,13 @@ if __name__ == "__main__":
         settle(float(sys.argv[2]), float(sys.argv[3]), psi)
     elif cmd == "vibrate":
         modulus = float(sys.argv[sys.argv.index("--modulus") + 1]) if "--modulus" in sys.argv else MODULUS
-        vibrate(float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]), modulus)
+        def option(name, default):
+            return float(sys.argv[sys.argv.index(name) + 1]) if name in sys.argv else default
+
+        vibrate(float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]), modulus,
+                friction=option("--friction", FRICTION), restitution=option("--restitution", RESTITUTION))
+    elif cmd == "reanalyse":
+        reanalyse()
     elif cmd == "collect":
         collect()
     else:
