@@ -116,7 +116,8 @@ def test_dem_deck_smoke(tmp_path):
     cmd = ["liggghts", "-echo", "none", "-log", str(tmp_path / "log")]
     for k, v in variables.items():
         cmd += ["-var", k, str(v)]
-    proc = subprocess.run(cmd + ["-in", "in.settle"], cwd=DEM_DIR, check=False, capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(cmd + ["-in", "in.settle"], cwd=DEM_DIR, check=False, capture_output=True, text=True,
+                          timeout=60)
     assert proc.returncode == 0, proc.stdout[-500:]
     rows = np.loadtxt(tmp_path / "s.dump", skiprows=9)
     assert rows.shape == (40, 6)

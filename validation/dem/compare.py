@@ -11,6 +11,7 @@ import os
 import sys
 
 import numpy as np
+
 import pdjax  # noqa: F401  (float64)
 from pdjax.material import TUNGSTEN_CARBIDE
 from pdjax.packing import ParticleBed
@@ -54,15 +55,16 @@ def rows(data):
 
 
 def table(rs):
-    lines = ["| φ mm | Θ (achieved) | f Hz | Γ | E GPa, μ, e | DEM J/m (±se) | routes a/b | D/(m'gA) | DEM m_eff kg/m | model J/m | "
-             "model/DEM | model, Θ nominal | model, DEM E* | model m_eff |",
+    lines = [("| φ mm | Θ (achieved) | f Hz | Γ | E GPa, μ, e | DEM J/m (±se) | routes a/b | D/(m'gA) | "
+              "DEM m_eff kg/m | model J/m | model/DEM | model, Θ nominal | model, DEM E* | model m_eff |"),
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rs, key=lambda r: (r["diameter_mm"], -r["theta_nominal"], r["frequency_hz"], r["modulus_pa"],
                                        -r["friction"], r["restitution"], r["gamma"])):
         dem = r["dissipation_wall_force"]
         lines.append(
             f"| {r['diameter_mm']:g} | {r['theta_nominal']:g} ({r['theta']:.3f}) | {r['frequency_hz']:g} | "
-            f"{r['gamma']:g} | {r['modulus_pa'] / 1e9:g}, {r['friction']:g}, {r['restitution']:g} | {dem:.3g} ± {r['stderr_wall_force']:.2g} | "
+            f"{r['gamma']:g} | {r['modulus_pa'] / 1e9:g}, {r['friction']:g}, {r['restitution']:g} | "
+            f"{dem:.3g} ± {r['stderr_wall_force']:.2g} | "
             f"{dem / r['dissipation_momentum']:.4f} | {dem / (r['bed_mass_per_m'] * 9.81 * r['amplitude_m']):.1f} | "
             f"{r['effective_mass_per_m']:.3f} | {r['model']:.3g} | "
             f"{r['model'] / dem:.2f} | {r['model_nominal'] / dem:.2f} | {r['model_dem_modulus'] / dem:.2f} | "
@@ -166,12 +168,13 @@ def figure(rs, data, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     from pdjax import io
 
     groups = sorted({(r["diameter_mm"], r["theta_nominal"]) for r in rs}, key=lambda k: (k[0], -k[1]))
     freqs = sorted({r["frequency_hz"] for r in rs})
     fig, axes = plt.subplots(1, len(freqs), figsize=(6 * len(freqs), 4.5), squeeze=False)
-    gammas = np.geomspace(0.5, 40, 25)
+    gammas = np.geomspace(0.2, 40, 30)
     for ax, f in zip(axes[0], freqs):
         for i, (d, th) in enumerate(groups):
             pts = [r for r in rs if r["frequency_hz"] == f and r["diameter_mm"] == d and r["theta_nominal"] == th

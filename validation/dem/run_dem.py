@@ -232,7 +232,8 @@ def vibrate(diameter_mm, theta, frequency, gamma, modulus=MODULUS, cycles=None, 
     res = analyse(series, dt, nav, step0, amplitude, frequency, mass, segment_length(d))
     res.update({"diameter_mm": diameter_mm, "theta_nominal": theta, "theta": bed["theta"], "psi": bed["psi"],
                 "count": bed["count"], "frequency_hz": frequency, "gamma": gamma, "amplitude_m": amplitude,
-                "modulus_pa": modulus, "friction": friction, "restitution": restitution, "timestep_s": dt, "steps": steps, "wall_s": wall,
+                "modulus_pa": modulus, "friction": friction, "restitution": restitution, "timestep_s": dt,
+                "steps": steps, "wall_s": wall,
                 "wall_s_per_ms": wall / (steps * dt * 1e3), "segment_length_m": segment_length(d)})
     os.makedirs(RESULTS, exist_ok=True)
     with open(os.path.join(RESULTS, run + ".json"), "w") as f:
