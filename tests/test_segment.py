@@ -25,7 +25,7 @@ def bed(packing, diameter=0.5e-3):
 
 
 def test_ledger_closes_with_bouncing():
-    _, r, _ = segment_response(bed(0.9), 1792.0, 10.0, cycles=40)
+    _, r, _ = segment_response(bed(0.9), 1792.0, 10.0)
     assert int(r.status) == 0
     assert float(r.dissipated[-1]) > 0.5 * float(r.work[-1]) > 0  # it bounces and dissipates
     assert float(np.max(np.abs(r.ledger_residual()))) < 1e-6
@@ -36,21 +36,21 @@ def test_below_one_g_with_a_gap_dissipates_almost_nothing():
     # and never reaches the top; only the contact's small elastic oscillation is damped, a
     # linear viscous loss ∝ A² ∝ Γ², and the sphere's in-phase mass is its own (slightly
     # amplified below resonance, 1/(1 − (f/f_c)²)).
-    low = segment_dissipation(bed(0.5), 332.0, 0.3, cycles=40, average_cycles=20)
-    mid = segment_dissipation(bed(0.5), 332.0, 0.5, cycles=40, average_cycles=20)
-    bouncing = segment_dissipation(bed(0.5), 332.0, 3.0, cycles=40, average_cycles=20)
+    low = segment_dissipation(bed(0.5), 332.0, 0.3)
+    mid = segment_dissipation(bed(0.5), 332.0, 0.5)
+    bouncing = segment_dissipation(bed(0.5), 332.0, 3.0)
     assert 0 < mid["mechanisms"]["impact"] < 1e-3 * bouncing["mechanisms"]["impact"]
     assert mid["mechanisms"]["impact"] / low["mechanisms"]["impact"] == pytest.approx((0.5 / 0.3) ** 2, rel=0.05)
     assert 1.0 < low["effective_mass_per_m"] / low["bed_mass_per_m"] < 1.05
 
 
 def test_elastic_contacts_dissipate_nothing():
-    r = segment_dissipation(bed(0.9), 1792.0, 10.0, restitution=1.0, cycles=40, average_cycles=20)
+    r = segment_dissipation(bed(0.9), 1792.0, 10.0, restitution=1.0)
     assert abs(r["mechanisms"]["impact"]) < 1e-8 * r["bed_mass_per_m"] * (10 * 9.81 / (2 * math.pi * 1792)) ** 2
 
 
 def test_rigid_translation_does_not_shear():
-    r = segment_dissipation(bed(1.0), 4425.0, 3.0, cycles=40, average_cycles=20)
+    r = segment_dissipation(bed(1.0), 4425.0, 3.0)
     assert r["mechanisms"]["shear"] == 0.0
     assert r["dissipation_per_cycle_per_m"] == r["mechanisms"]["impact"] > 0
 
@@ -78,7 +78,7 @@ def test_model_within_band_of_dem_where_claimed():
 
 def test_cli_json_contract(capsys):
     code = main(["segment", "--diameter-mm", "0.5", "--packing", "0.9", "--frequency-hz", "1792", "--gamma", "3",
-                 "--cycles", "40", "--json"])
+                 "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0
     assert set(out["mechanisms"]) == {"impact", "shear"}
