@@ -8,9 +8,10 @@ particle by particle; here the bed is the beam's own reduced model (docs/MODEL.m
   function, count and defaults the beam uses) driven by the prescribed wall motion. Under
   uniform wall motion every sphere moves alike, so one sphere is integrated with diffrax
   in the wall's frame, m ü = F(u, u̇) − m g − m ẅ_w, F the bottom-minus-top contact force
-  of ``pdjax.impact.wall_contacts``, for ``cycles`` periods from rest on its gravity-loaded
-  contact; energies are cumulative states (work of the wall F·ẇ_w, damping dissipation,
-  elastic contact energy), so the ledger closes to integration accuracy. The dissipation
+  of ``pdjax.impact.wall_contacts``, for ``cycles`` periods from its gravity-loaded contact,
+  at rest in the lab frame when the wall starts (z_w = 0, ż_w = Aω, as in the DEM); energies
+  are cumulative states (work of the wall F·ẇ_w, damping dissipation, elastic contact
+  energy), so the ledger closes to integration accuracy. The dissipation
   per cycle is the mean over the last ``average_cycles`` periods (a chaotic bouncer has no
   single periodic orbit; the mean converges).
 * **Shear.** Inter-layer shear is driven by the bending slope (eq. 9'); a rigid transverse
@@ -26,6 +27,7 @@ import math
 import diffrax
 import equinox as eqx
 import jax.numpy as jnp
+from jaxtyping import Array, Float
 
 from pdjax._validate import check_range
 from pdjax.impact import (
@@ -40,7 +42,7 @@ from pdjax.packing import Hole, ParticleBed, check_bed_in_hole, particle_mass
 from pdjax.pressure import GRAVITY
 from pdjax.shear import shear_energy_per_cycle
 
-#: The DEM reference's excitation range: beam modes 1–6 and peak accelerations up to 100 g.
+#: Accepted excitation: frequency (Hz) and peak wall acceleration Γ (in g, lower end open).
 FREQUENCY_RANGE = (1.0, 2.0e4)
 GAMMA_RANGE = (0.0, 100.0)
 
@@ -51,13 +53,13 @@ class SegmentResponse(eqx.Module):
     ``kinetic`` + ``potential`` (lab frame, gravity from the start), and ``force_accel``
     the running ∫F·ẅ_w dt (N·m/s)."""
 
-    work: jnp.ndarray
-    dissipated: jnp.ndarray
-    elastic: jnp.ndarray
-    kinetic: jnp.ndarray
-    potential: jnp.ndarray
-    force_accel: jnp.ndarray
-    status: jnp.ndarray
+    work: Float[Array, " c"]
+    dissipated: Float[Array, " c"]
+    elastic: Float[Array, " c"]
+    kinetic: Float[Array, " c"]
+    potential: Float[Array, " c"]
+    force_accel: Float[Array, " c"]
+    status: Array
 
     def ledger_residual(self):
         """(work − stored − dissipated)/max|work| at each period end."""
