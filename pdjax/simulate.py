@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax._validate import check_range
+from pdjax._validate import _concrete, check_range
 from pdjax.beam import EMPTY_BEAM_DAMPING, Beam, free_free_shapes
 from pdjax.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, resting_contact, wall_contacts
 from pdjax.packing import ParticleBed, check_bed_in_hole, layer_spacing
@@ -95,7 +95,8 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
                  restitution=None, contact_modulus=None, pressure_scale=None, shear_nodes: int = 24,
                  slip_rate_smoothing=SLIP_RATE_SMOOTHING, contact_smoothing=CONTACT_SMOOTHING,
                  gravity=GRAVITY, calibrated=True):
-    """Assemble the modal model of ``beam`` with ``bed`` in every hole (``None``: empty).
+    """Assemble the modal model of ``beam`` with ``bed`` in every hole (``None``: empty), or
+    with one bed per hole when ``bed`` is a tuple of ``ParticleBed`` (same ``max_layers``).
 
     **Arguments:** ``num_modes`` elastic modes (static); ``zeta`` their structural damping
     ratios (default: Table 3's empty drilled beam for modes 1–5, the last value above);
@@ -107,10 +108,11 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     (e = 0.6, Hertz modulus of the materials, gravity pressure);
     ``shear_nodes`` Gauss points per hole; smoothing of slip rate (m/s) and contact (m).
     """
-    length = beam.length
-    check_range(excitation_x, "excitation_x", 0.0, float(length), unit="m")
+    length = _concrete(beam.length)  # None when the beam is built under tracing (design optimisation)
+    length = math.inf if length is None else float(length)
+    check_range(excitation_x, "excitation_x", 0.0, length, unit="m")
     measurement_x = jnp.atleast_1d(jnp.asarray(measurement_x, jnp.float64))
-    check_range(measurement_x, "measurement_x", 0.0, float(length), unit="m")
+    check_range(measurement_x, "measurement_x", 0.0, length, unit="m")
     if zeta is None:
         base = np.asarray(EMPTY_BEAM_DAMPING)
         zeta = np.concatenate([base, np.full(max(num_modes - base.size, 0), base[-1])])[:num_modes]
@@ -119,9 +121,13 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     restitution, contact_modulus, pressure_scale = closure_defaults(restitution, contact_modulus, pressure_scale,
                                                                     calibrated)
     pressure_scale = check_range(pressure_scale, "pressure_scale", 0.0)
+    if isinstance(bed, list | tuple):
+        bed = tuple(bed)
+        if len(bed) != len(beam.section.holes):
+            raise ValueError(f"{len(bed)} beds given for {len(beam.section.holes)} holes: pass one per hole")
     if bed is not None:
-        for hole in beam.section.holes:
-            check_bed_in_hole(bed, hole)
+        for hole, b in zip(beam.section.holes, _per_hole(bed, beam.section.holes)):
+            check_bed_in_hole(b, hole)
     return _assemble(beam, bed, num_modes, zeta, _traced(excitation_x), measurement_x, spheres_per_hole,
                      _traced(restitution), _traced(contact_modulus), pressure_scale, shear_nodes,
                      _traced(slip_rate_smoothing), _traced(contact_smoothing), _traced(gravity))
@@ -144,6 +150,11 @@ def closure_defaults(restitution, contact_modulus, pressure_scale, calibrated=Tr
     else:
         defaults = PHYSICAL_CLOSURE
     return tuple(d if g is None else g for g, d in zip(given, defaults))
+
+
+def _per_hole(bed, holes):
+    """One bed per hole: ``bed`` itself if it is a tuple, else ``bed`` repeated."""
+    return bed if isinstance(bed, tuple) else (bed,) * len(holes)
 
 
 def _traced(x):
@@ -175,14 +186,14 @@ def _assemble(beam, bed, num_modes, zeta, excitation_x, measurement_x, spheres_p
                            jnp.zeros(0), jnp.asarray(contact_smoothing), jnp.asarray(gravity))
     psi, weight, spacing = [], [], []
     sph = []
-    for hole in holes:
+    for hole, hole_bed in zip(holes, _per_hole(bed, holes)):
         x, w = fill_quadrature(hole, shear_nodes)
         psi.append(relative_slope(shapes(x)[1], w))
-        t = pressure_scale * shear_force_per_length(bed, hole, gravity)
-        s = layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
+        t = pressure_scale * shear_force_per_length(hole_bed, hole, gravity)
+        s = layer_spacing(hole_bed.filling_ratio, 0.5 * hole_bed.diameter)
         weight.append(w * s * t)
         spacing.append(jnp.full_like(w, s))
-        sph.append(equivalent_spheres(bed, hole, beam.material, spheres_per_hole, restitution, contact_modulus,
+        sph.append(equivalent_spheres(hole_bed, hole, beam.material, spheres_per_hole, restitution, contact_modulus,
                                       contact_smoothing))
     positions = jnp.concatenate([sp.positions for sp in sph])
     per = spheres_per_hole
