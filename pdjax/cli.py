@@ -262,6 +262,21 @@ def _reproduce(args):
               progress=None if args.quiet else say)
 
 
+def _optimise(args):
+    import os
+
+    from pdjax.study import describe, run_study
+
+    def say(text):
+        if not args.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+    if args.config is not None and not os.path.exists(args.config):
+        raise ValueError(f"config {args.config}: cannot read (No such file or directory)")
+    record = run_study(args.out, args.config, resume=args.resume, progress=say)
+    print(describe(record))
+
+
 def _modes(args):
     import numpy as np
 
@@ -354,6 +369,14 @@ def build_parser():
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_simulate)
 
+    p = sub.add_parser("optimise", help="gradient-based design of the beam's particle dampers (default study)")
+    p.add_argument("--config", metavar="FILE.toml", default=None,
+                   help="study configuration (keys and defaults: optimise/beam.toml)")
+    p.add_argument("--out", default="out/optimise", help="output folder (default out/optimise)")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=_optimise, own_config=True)
+
     p = sub.add_parser("modes", help="natural frequencies of the drilled structure with empty holes")
     p.add_argument("--structure", default="beam", help="beam (the paper's test beam) or plate (its test plate)")
     p.add_argument("--count", type=int, default=5, help="number of elastic modes (default 5)")
@@ -373,7 +396,7 @@ def _apply_config(parser, argv):
         return
     path = argv[argv.index("--config") + 1]
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices.get(argv[0])
-    if sub is None:
+    if sub is None or sub.get_default("own_config"):  # optimise reads its own study configuration
         return
     try:
         with open(path, "rb") as f:
