@@ -7,6 +7,7 @@ constraint with its margin, per-mode damping on both routes, the paper's configu
 ``convergence.png``, ``design.png``, and ``checkpoint.npz`` (``--resume`` continues from it).
 """
 
+import dataclasses
 import os
 import time
 
@@ -30,14 +31,15 @@ DEFAULTS = {
     "tau": (0.05, float, 1e-4, 1.0, ""),
     "band_hz": ([250.0, 5000.0], list, 0.0, 6400.0, "Hz"),
     "method": ("adam", str, None, None, ""),
-    "steps": (40, int, 1, 10000, ""),
+    "steps": (30, int, 1, 10000, ""),
     "starts": (2, int, 1, 100, ""),
     "seed": (0, int, 0, 2**31 - 1, ""),
-    "learning_rate": (0.15, float, 1e-6, 10.0, ""),
+    "learning_rate": (0.3, float, 1e-6, 10.0, ""),
     "start_scale": (1.0, float, 0.0, 10.0, ""),
     "checkpoint_every": (5, int, 1, 10000, ""),
     "shear_nodes": (24, int, 2, 64, ""),
     "time_domain": (True, bool, None, None, ""),
+    "match_paper_mass": (True, bool, None, None, ""),
 }
 CHOICES = {"objective": ("min_damping", "damping_per_mass", "peak_accelerance", "rms_accelerance"),
            "method": ("adam", "lbfgs")}
@@ -168,6 +170,39 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
     problem = make_problem(config)
     objective = make_objective(config)
     value_fn, sense = objective
+    budget_from_fraction = problem.mass_budget
+    # (the model does not depend on the budget, so one compiled evaluation serves both problems)
+    evaluate = eqx.filter_jit(lambda p, m, _problem=problem: design.evaluate_physical(p, _problem, m))
+
+    def summary(physical, name):
+        material = design.as_material(name)
+        out = evaluate(physical, material)
+        return {"material": name, "physical": physical.as_dict(), "objective": float(value_fn(out)),
+                "particle_mass_kg": float(out.particle_mass),
+                "mass_fraction": float(out.particle_mass) / problem.structure_mass,
+                "zeta_linear": np.asarray(out.zeta).tolist(),
+                "frequency_hz_linear": np.asarray(out.frequency_hz).tolist(),
+                "constraints": design.constraints(physical, problem, material)}
+
+    # The paper's nine beam configurations (WC, full-length fills) on the same model and
+    # objective; the best within the budget sets the optimisation's budget (equal or lower mass).
+    paper = []
+    for d_mm in PAPER_SIZES_MM:
+        for packing in PAPER_PACKINGS:
+            s = summary(paper_physical(problem, d_mm, packing), "tungsten_carbide")
+            s.update(diameter_mm=d_mm, packing=packing, within_budget=s["particle_mass_kg"] <= problem.mass_budget)
+            paper.append(s)
+    eligible = [p for p in paper if p["within_budget"]]
+    sign = -1.0 if sense == "max" else 1.0
+    if not eligible:
+        raise ValueError(f"no configuration of the paper is within the mass budget {problem.mass_budget:g} kg "
+                         "(raise mass_budget_fraction)")
+    paper_best = min(eligible, key=lambda s: sign * s["objective"])
+    progress(f"paper's best within the budget: {paper_best['diameter_mm']} mm, Theta {paper_best['packing']}, "
+             f"objective {paper_best['objective']:.6g}, mass {paper_best['particle_mass_kg']:.4f} kg")
+    if config["match_paper_mass"]:
+        problem = dataclasses.replace(problem, mass_budget=min(problem.mass_budget, paper_best["particle_mass_kg"]))
+        progress(f"mass budget set to the paper's best configuration's mass: {problem.mass_budget:.6g} kg")
     os.makedirs(out_dir, exist_ok=True)
     checkpoint = os.path.join(out_dir, "checkpoint.npz")
     if not resume and os.path.exists(checkpoint):
@@ -180,38 +215,15 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
     if result is None:
         return None
     t_opt = time.time() - clock
-    evaluate = eqx.filter_jit(lambda p, m: design.evaluate_physical(p, problem, m))
-
-    def summary(physical, name):
-        material = design.as_material(name)
-        out = evaluate(physical, material)
-        return {"material": name, "physical": physical.as_dict(), "objective": float(value_fn(out)),
-                "particle_mass_kg": float(out.particle_mass),
-                "mass_fraction": float(out.particle_mass) / problem.structure_mass,
-                "zeta_linear": np.asarray(out.zeta).tolist(),
-                "frequency_hz_linear": np.asarray(out.frequency_hz).tolist(),
-                "constraints": design.constraints(physical, problem, material)}
-
     runs = []
     for r in result["runs"]:
         physical = design.to_physical(r["design"], problem, design.as_material(r["material"]))
         runs.append({**summary(physical, r["material"]), "start": r["start"], "history": r["history"]})
-    best_run = result["runs"][runs.index(min(runs, key=lambda s: (-1 if sense == "max" else 1) * s["objective"]))]
+    best_run = result["runs"][runs.index(min(runs, key=lambda s: sign * s["objective"]))]
     best_material = design.as_material(best_run["material"])
     best_physical = design.to_physical(best_run["design"], problem, best_material)
     best = summary(best_physical, best_run["material"])
     progress(f"optimum: {best['material']}, objective {best['objective']:.6g}, mass {best['particle_mass_kg']:.4f} kg")
-    paper = []
-    for d_mm in PAPER_SIZES_MM:
-        for packing in PAPER_PACKINGS:
-            s = summary(paper_physical(problem, d_mm, packing), "tungsten_carbide")
-            s.update(diameter_mm=d_mm, packing=packing, within_budget=s["particle_mass_kg"] <= problem.mass_budget)
-            paper.append(s)
-    eligible = [p for p in paper if p["particle_mass_kg"] <= problem.mass_budget]
-    sign = -1.0 if sense == "max" else 1.0
-    paper_best = min(eligible, key=lambda s: sign * s["objective"])
-    progress(f"paper's best within the budget: {paper_best['diameter_mm']} mm, Theta {paper_best['packing']}, "
-             f"objective {paper_best['objective']:.6g}, mass {paper_best['particle_mass_kg']:.4f} kg")
     improvement = (best["objective"] / paper_best["objective"]) ** (-sign)
     if config["time_domain"]:
         progress("time-domain check of the optimum and of the paper's best (frf_damping) ...")
@@ -226,7 +238,8 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         "objective": {"name": config["objective"], "sense": sense, "modes": config["modes"], "tau": config["tau"],
                       "band_hz": config["band_hz"]},
         "route": "calibrated linearised model (pdjax.linear, calibration.SETTINGS); check: frf_damping",
-        "problem": {"mass_budget_kg": problem.mass_budget, "structure_mass_kg": problem.structure_mass,
+        "problem": {"mass_budget_kg": problem.mass_budget, "mass_budget_from_fraction_kg": budget_from_fraction,
+                    "structure_mass_kg": problem.structure_mass,
                     "diameter_range_m": list(problem.diameter_range), "packing_min": problem.packing_min,
                     "min_fill_length_m": problem.min_fill_length, "max_offset_m": problem.max_offset,
                     "hole_diameter_m": problem.hole_diameter, "holes": problem.holes},

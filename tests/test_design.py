@@ -108,9 +108,9 @@ def test_gradient_matches_central_differences_and_is_finite_at_edges(problem, va
         assert math.isfinite(float(value))
         for leaf in jax.tree.leaves(grad):
             assert np.all(np.isfinite(np.asarray(leaf))), grad
-    # a fill ending exactly at the hole end (length saturated, Θ = 1 exactly in float64)
+    # the last edge design really is at the edges: fill from the hole's start, Θ → 1
     p = design.to_physical(edge, problem, WC)
-    assert float(p.fill_start[0]) == 0.0 or float(p.fill_end[0]) == problem.length
+    assert float(p.fill_start[0]) < 1e-9 and float(p.packing[0]) > 1 - 1e-8
 
 
 @pytest.fixture(scope="module")
@@ -170,3 +170,21 @@ def test_budget_below_lightest_design_is_reported(tmp_path, capsys):
     code = main(["optimise", "--config", str(path), "--out", str(tmp_path / "out"), "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "mass budget" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_lbfgs_with_a_user_objective_improves_and_resumes_exactly(problem, tmp_path):
+    """A user objective (any JAX function of Outputs) under optax L-BFGS: improves, and an
+    interrupted + resumed run equals the uninterrupted one."""
+    user = (lambda out: jnp.mean(out.zeta[2:]) / out.particle_mass, "max")
+    kwargs = dict(materials=("stainless_steel",), method="lbfgs", steps=3, num_starts=1, seed=1,
+                  checkpoint_every=1, config={"u": 1}, progress=lambda s: None)
+    full = design.run(problem, user, checkpoint=str(tmp_path / "a.npz"), **kwargs)
+    r = full["runs"][0]
+    assert r["loss"] < r["history"][0]
+    path = str(tmp_path / "b.npz")
+    assert design.run(problem, user, checkpoint=path, stop_after=2, **kwargs) is None
+    again = design.run(problem, user, checkpoint=path, resume=True, **kwargs)["runs"][0]
+    assert again["history"] == r["history"]
+    for x, y in zip(jax.tree.leaves(r["design"]), jax.tree.leaves(again["design"])):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=0, atol=1e-12)
