@@ -8,6 +8,7 @@ constraint with its margin, per-mode damping on both routes, the paper's configu
 """
 
 import dataclasses
+import math
 import os
 import time
 
@@ -233,6 +234,9 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
                                        design.as_material("tungsten_carbide"))):
             z, f, v = _time_domain(problem, physical, material, value_fn)
             s.update(zeta_time_domain=z.tolist(), frequency_hz_time_domain=f.tolist(), objective_time_domain=v)
+    improvement_td = None
+    if config["time_domain"]:
+        improvement_td = (best["objective_time_domain"] / paper_best["objective_time_domain"]) ** (-sign)
     record = {
         **io.provenance(config),
         "objective": {"name": config["objective"], "sense": sense, "modes": config["modes"], "tau": config["tau"],
@@ -247,6 +251,7 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         "all_constraints_satisfied": all(c["satisfied"] for c in best["constraints"]),
         "paper_best": paper_best,
         "improvement_factor": improvement,
+        "improvement_factor_time_domain": improvement_td,
         "paper_configurations": [{k: v for k, v in p.items() if k not in ("constraints", "physical")} for p in paper],
         "runs": [{k: v for k, v in r.items() if k != "constraints"} for r in runs],
         "seconds": {"optimisation": t_opt, "total": time.time() - clock},
@@ -284,6 +289,11 @@ def _write_csv(path, record):
         w.writerow(["objective", name + " (time domain)", f"{best['objective_time_domain']:.10g}", "", "", "", ""])
     w.writerow(["objective", "paper best " + name, f"{record['paper_best']['objective']:.10g}", "", "", "", ""])
     w.writerow(["objective", "improvement factor", f"{record['improvement_factor']:.6g}", "", "", "", ""])
+    if record["improvement_factor_time_domain"] is not None:
+        w.writerow(["objective", "paper best " + name + " (time domain)",
+                    f"{record['paper_best']['objective_time_domain']:.10g}", "", "", "", ""])
+        w.writerow(["objective", "improvement factor (time domain)", f"{record['improvement_factor_time_domain']:.6g}",
+                    "", "", "", ""])
     w.writerow(["mass", "particle mass", f"{best['particle_mass_kg']:.10g}", f"{budget:.10g}",
                 f"{budget - best['particle_mass_kg']:.6g}", "kg", ""])
     for c in best["constraints"]:
@@ -301,7 +311,9 @@ def _plots(out_dir, record, problem):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    from pdjax.packing import fill_height
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for r in record["runs"]:
@@ -322,8 +334,13 @@ def _plots(out_dir, record, problem):
                            problem.height * mm, fc="0.85", ec="k"))
     for i in range(problem.holes):
         a1.add_patch(Circle((p["lateral"][i] * mm, p["offset"][i] * mm), problem.radius * mm, fc="w", ec="k"))
-        a1.add_patch(Circle((p["lateral"][i] * mm, p["offset"][i] * mm), problem.radius * mm * p["packing"][i] ** 0.5,
-                            fc="tab:orange", ec="none", alpha=0.6))
+        # the bed: the circular segment of height H(Θ) from the hole's bottom
+        height = float(fill_height(p["packing"][i], problem.radius))
+        half = np.arccos(np.clip(1.0 - height / problem.radius, -1.0, 1.0))  # from the bottom point
+        t = -math.pi / 2 + np.linspace(-half, half, 60)
+        a1.add_patch(Polygon(np.stack([p["lateral"][i] + problem.radius * np.cos(t),
+                                       p["offset"][i] + problem.radius * np.sin(t)], axis=1) * mm,
+                             closed=True, fc="tab:orange", ec="none", alpha=0.7))
         a1.text(p["lateral"][i] * mm, p["offset"][i] * mm, f"Θ={p['packing'][i]:.2f}", ha="center", va="center",
                 fontsize=8)
     a1.set_xlim(-problem.width / 2 * mm - 2, problem.width / 2 * mm + 2)
@@ -332,7 +349,7 @@ def _plots(out_dir, record, problem):
     a1.set_xlabel("lateral (mm)")
     a1.set_ylabel("height (mm)")
     a1.set_title(f"optimised section: {best['material']}, d = {p['diameter'] * mm:.3f} mm, "
-                 f"{best['particle_mass_kg'] * 1e3:.1f} g (shaded area ∝ Θ)")
+                 f"{best['particle_mass_kg'] * 1e3:.1f} g (bed: filled segment at Θ)")
     for i in range(problem.holes):
         a2.barh(i, (p["fill_end"][i] - p["fill_start"][i]) * mm, left=p["fill_start"][i] * mm, color="tab:orange")
         a2.barh(i, problem.length * mm, left=0, fill=False, ec="k")
@@ -356,7 +373,9 @@ def describe(record):
              f"paper's best within budget: {pb['diameter_mm']} mm, Θ = {pb['packing']}: {pb['objective']:.5g}"
              + (f" (time domain {pb['objective_time_domain']:.5g})" if "objective_time_domain" in pb else "")
              + f", {pb['particle_mass_kg'] * 1e3:.1f} g",
-             f"improvement factor {record['improvement_factor']:.3f}"]
+             f"improvement factor {record['improvement_factor']:.3f} (linear)"
+             + (f", {record['improvement_factor_time_domain']:.3f} (time domain)"
+                if record.get("improvement_factor_time_domain") is not None else "")]
     return "\n".join(lines)
 
 
