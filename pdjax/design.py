@@ -548,6 +548,8 @@ def run(problem: Problem, objective, materials=("tungsten_carbide",), method="ad
             current = (meta["current"]["index"], trees["design"], trees["state"], meta["current"]["history"])
         progress(f"resumed from {checkpoint}: {len(done)} run(s) done"
                  + (f", run {current[0] + 1} at step {len(current[3])}" if current else ""))
+    elif resume:
+        progress(f"no checkpoint at {checkpoint}: starting from the beginning")
     total = 0
     clock = time.time()
 

@@ -188,3 +188,30 @@ def test_lbfgs_with_a_user_objective_improves_and_resumes_exactly(problem, tmp_p
     assert again["history"] == r["history"]
     for x, y in zip(jax.tree.leaves(r["design"]), jax.tree.leaves(again["design"])):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=0, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_cli_study_writes_every_output_with_constraint_margins(tmp_path, capsys):
+    """``pdjax optimise`` end to end at one step: result.json/csv carry the design, the
+    objective, every constraint with its margin, ζ per mode and the paper's configurations."""
+    import csv
+    import json
+
+    config = tmp_path / "tiny.toml"
+    config.write_text("materials = ['tungsten_carbide']\nsteps = 1\nstarts = 1\nshear_nodes = 2\n"
+                      "time_domain = false\n")
+    out = tmp_path / "out"
+    assert main(["optimise", "--config", str(config), "--out", str(out), "--quiet"]) == 0
+    assert "improvement factor" in capsys.readouterr().out
+    for name in ("result.json", "result.csv", "convergence.png", "design.png", "checkpoint.npz"):
+        assert (out / name).stat().st_size > 0
+    record = json.loads((out / "result.json").read_text())
+    best = record["optimum"]
+    assert record["all_constraints_satisfied"] and all(c["margin"] >= 0 for c in best["constraints"])
+    assert best["particle_mass_kg"] <= record["paper_best"]["particle_mass_kg"]  # equal or lower mass
+    assert len(best["zeta_linear"]) == 5 and len(record["paper_configurations"]) == 9
+    assert record["config_hash"] and record["pdjax_version"]
+    rows = list(csv.reader(line for line in (out / "result.csv").read_text().splitlines()
+                           if not line.startswith("#")))
+    constraint_rows = [r for r in rows if r[0] == "constraint"]
+    assert len(constraint_rows) == len(best["constraints"]) and all(r[6] == "True" for r in constraint_rows)
