@@ -88,7 +88,8 @@ def load_config(path=None, overrides=None):
                 raise ValueError(f"{where}: key 'materials' = {value!r} must be a non-empty list of "
                                  f"{sorted(PARTICLE_MATERIALS)}")
         if key in ("modes", "band_hz"):
-            bad = [x for x in value if isinstance(x, bool) or not isinstance(x, int | float) or not lo <= x <= hi]
+            number = int if key == "modes" else int | float
+            bad = [x for x in value if isinstance(x, bool) or not isinstance(x, number) or not lo <= x <= hi]
             if bad or not value or (key == "band_hz" and (len(value) != 2 or value[0] >= value[1])):
                 shape = "[lo, hi] with lo < hi" if key == "band_hz" else "a non-empty list of mode numbers"
                 raise ValueError(f"{where}: key {key!r} = {value!r} must be {shape} in {_range(lo, hi, unit)}")

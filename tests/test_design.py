@@ -153,6 +153,7 @@ def test_resume_equals_uninterrupted(problem, objective, uninterrupted, tmp_path
     ("steps = 'ten'", "key 'steps' must be int, got 'ten'"),
     ("band_hz = [5000.0, 100.0]", "key 'band_hz' = [5000.0, 100.0] must be [lo, hi]"),
     ("steps = [", "malformed TOML"),
+    ("modes = [1, 6]", "key 'modes' = [1, 6] must be a non-empty list of mode numbers in [1, 5]"),
 ])
 def test_bad_config_is_one_line_exit_2(tmp_path, capsys, text, needle):
     path = tmp_path / "bad.toml"
