@@ -230,7 +230,7 @@ def to_physical(design: Design, problem: Problem, material: Material) -> Physica
     p, q = theta - tmin, ell - lmin
     a2 = c * jnp.sum(p * q)
     a1 = c * jnp.sum(tmin * q + p * lmin)
-    a0 = c * problem.holes * tmin * lmin - problem.mass_budget  # <= 0 (checked by beam_problem callers)
+    a0 = c * problem.holes * tmin * lmin - problem.mass_budget  # <= 0 (check_budget)
     root = 2.0 * (-a0) / (a1 + jnp.sqrt(a1**2 - 4.0 * a2 * a0) + 1e-300)
     tau = problem.mass_smoothing
     s = -tau * jnp.logaddexp(-1.0 / tau, -root / tau) * (1.0 - 1e-9)
