@@ -77,11 +77,11 @@ io.save_figure(fig, os.path.join(OUT, "03_maps.png"))
 
 # %% [markdown]
 # Damping against the holes' offset from the neutral axis (0.5 mm, Θ = 100 %); the offset
-# is limited by the 0.5 mm wall to the beam's faces (7.5 − 3 − 0.5 = 4 mm).
+# is limited by the 0.5 mm wall to the beam's faces (7.5 − 3 − 0.5 = 4 mm; 3.9 mm is used).
 
 # %%
 scale = float(beam.modulus_scale)
-offsets = np.linspace(0.0, 4.0e-3, 3 if SMALL else 9)
+offsets = np.linspace(0.0, 3.9e-3, 3 if SMALL else 9)  # 4 mm leaves exactly the minimum wall
 by_offset = []
 for o in offsets:
     b = paper_beam(modulus_scale=scale, hole_offset=float(o))

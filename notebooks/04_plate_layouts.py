@@ -56,13 +56,18 @@ for name, (mass, _f, z) in results.items():
     axes[0].semilogy(modes, z, "o-", label=f"{name} ({mass * 1e3:.0f} g)", **style)
 axes[0].set(xlabel="elastic mode", ylabel="ζ at point #2", title="Modal damping by layout")
 axes[0].legend(fontsize=7)
-partial = [(results[f"partial {fr:.1f}"][0], np.nanmean(np.log10(results[f"partial {fr:.1f}"][2][5:])))
-           for fr in fractions]
+def high(z):
+    """Mean log10 ζ of the modes above 1.5 kHz that have a resolved peak (NaN: merged hump)."""
+    z = z[5:]
+    return float(np.mean(np.log10(z[np.isfinite(z)]))) if np.any(np.isfinite(z)) else np.nan
+
+
+partial = [(results[f"partial {fr:.1f}"][0], high(results[f"partial {fr:.1f}"][2])) for fr in fractions]
 axes[1].plot([m * 1e3 for m, _ in partial], [v for _, v in partial], "s-", label="partial layout, by fill fraction")
 full_mass, _, full_z = results["full"]
-axes[1].plot([full_mass * 1e3], [np.nanmean(np.log10(full_z[5:]))], "k*", ms=12, label="full (arrangement 1)")
+axes[1].plot([full_mass * 1e3], [high(full_z)], "k*", ms=12, label="full (arrangement 1)")
 m2 = results["partial 0.6"][0]
-axes[1].plot([m2 * 1e3], [np.nanmean(np.log10(results["partial 0.6"][2][5:]))], "ro", mfc="none", ms=12,
+axes[1].plot([m2 * 1e3], [high(results["partial 0.6"][2])], "ro", mfc="none", ms=12,
              label="arrangement 2 (3/5 length)")
 axes[1].set(xlabel="particle mass (g)", ylabel="mean log10 ζ, modes 6-8", title="High-frequency damping vs mass")
 axes[1].legend(fontsize=7)

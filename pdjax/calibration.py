@@ -219,13 +219,25 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
 def leave_one_out(fit: Fit, max_steps=12, tol=1e-6, progress=None):
     """Refit without each configuration in turn (from ``fit``'s closure) and predict it.
 
-    **Returns** {key: [ζ modes 1–5]} of out-of-sample predictions.
+    Each refit runs in a fresh process (``python -m pdjax.calibration --without D,THETA``):
+    a second large jitted fit in the process of a first one has been seen to hang in
+    XLA's CPU runtime (docs/MODEL.md §13). **Returns** {key: [ζ modes 1–5]} of
+    out-of-sample predictions.
     """
+    import os
+    import subprocess
+    import sys
+
+    start = json.dumps({n: float(getattr(fit.closure, n)) for n in NAMES})
     out = {}
     for i, key in enumerate(fit.keys):
-        rest = [k for k in fit.keys if k != key]
-        sub = calibrate(rest, start=fit.closure, max_steps=max_steps, tol=tol)
-        out[key] = [float(z) for z in np.asarray(predict(sub.closure, [key]))[0]]
+        command = [sys.executable, "-m", "pdjax.calibration", "--without", f"{key[0]},{key[1]}", "--start", start,
+                   "--max-steps", str(max_steps), "--tol", str(tol)]
+        proc = subprocess.run(command, env={**os.environ, "EQX_ON_ERROR": "nan"}, capture_output=True, text=True,
+                              timeout=3600)
+        if proc.returncode != 0:
+            raise RuntimeError(f"leave-one-out refit without {key} failed: {proc.stderr.strip().splitlines()[-1:]}")
+        out[key] = json.loads(proc.stdout.strip().splitlines()[-1])["prediction"]
         if progress is not None:
             progress(i + 1, len(fit.keys), key)
     return out
@@ -291,13 +303,27 @@ def main(argv=None):
     parser.add_argument("--leave-one-out", action="store_true", help="also refit without each configuration")
     parser.add_argument("--out", default="pdjax/data/calibration.json", help="where to write the record")
     parser.add_argument("--max-steps", type=int, default=40, help="L-BFGS steps at most (default 40)")
+    parser.add_argument("--tol", type=float, default=1e-7, help="stop when the loss improves by less (default 1e-7)")
+    parser.add_argument("--without", metavar="D_MM,THETA", default=None,
+                        help="refit without this configuration and print its prediction as JSON (leave-one-out)")
+    parser.add_argument("--start", metavar="JSON", default=None, help="starting closure, e.g. the full fit's")
     args = parser.parse_args(argv)
     clock = time.time()
 
     def say(text):
         print(text, file=sys.stderr, flush=True)
 
-    fit = calibrate(max_steps=args.max_steps, progress=lambda s, v, t: say(f"  step {s:2d}  loss {v:.6f}  {t:.0f} s"))
+    start = None if args.start is None else Closure(**{n: jnp.asarray(v) for n, v in json.loads(args.start).items()})
+    if args.without is not None:
+        left = tuple(float(v) for v in args.without.split(","))
+        keys = [k for k in sorted(paper.table4("experiment")) if k != left]
+        sub = calibrate(keys, start=start, max_steps=args.max_steps, tol=args.tol)
+        prediction = [float(z) for z in np.asarray(predict(sub.closure, [left]))[0]]
+        print(json.dumps({"without": list(left), "closure": {n: float(getattr(sub.closure, n)) for n in NAMES},
+                          "prediction": prediction}))
+        return
+    fit = calibrate(start=start, max_steps=args.max_steps, tol=args.tol,
+                    progress=lambda s, v, t: say(f"  step {s:2d}  loss {v:.6f}  {t:.0f} s"))
     say(f"closure {to_json(fit)['closure']}  std {fit.std()}")
     loo = None
     if args.leave_one_out:

@@ -410,9 +410,10 @@ def build_parser():
     p.add_argument("--frequency-hz", type=float, required=True, help="wall vibration frequency f, Hz")
     p.add_argument("--gamma", type=float, required=True, help="peak wall acceleration Γ = A(2πf)²/g")
     p.add_argument("--hole-diameter-mm", type=float, default=6.0, help="hole diameter, mm (default 6)")
-    p.add_argument("--restitution", type=float, default=0.6, help="equivalent-sphere restitution (default 0.6)")
+    p.add_argument("--restitution", type=float, default=None,
+                   help="restitution of the particle-wall contacts (default: the calibrated closure)")
     p.add_argument("--contact-modulus", type=float, default=None,
-                   help="equivalent-sphere contact modulus E*, Pa (default: Hertz particle-steel value)")
+                   help="modulus of the particle-wall contacts E_c, Pa (default: the calibrated closure)")
     p.add_argument("--cycles", type=int, default=120, help="periods simulated; the last half is averaged")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_segment)

@@ -2,6 +2,9 @@
 
 import json
 import math
+import os
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -95,18 +98,29 @@ def test_prediction_gradient_matches_finite_differences():
     assert np.all(np.isfinite(np.asarray(jax.jacfwd(f)(theta))))
 
 
+_RECOVERY = """
+import json, numpy as np, jax.numpy as jnp
+from pdjax import calibration
+truth = calibration.Closure(jnp.asarray(3e8), jnp.asarray(0.5), jnp.asarray(2.0))
+keys = [(0.1, 1.0), (0.5, 0.5), (0.5, 1.0)]
+zeta = np.asarray(calibration.predict(truth, keys))
+synthetic = {k: list(map(float, zeta[i])) for i, k in enumerate(keys)}
+fit = calibration.calibrate(keys, start=calibration.default_start(), measured=synthetic, max_steps=30, tol=1e-12)
+print(json.dumps({"loss": float(fit.loss), **{n: float(getattr(fit.closure, n)) for n in calibration.NAMES}}))
+"""
+
+
 @pytest.mark.slow
 def test_calibration_recovers_a_known_closure():
-    """Synthetic Table 4 from a known closure, fitted from elsewhere: the fit finds it."""
-    truth = calibration.Closure(jnp.asarray(3e8), jnp.asarray(0.5), jnp.asarray(2.0))
-    keys = [(0.1, 1.0), (0.5, 0.5), (0.5, 1.0)]
-    zeta = np.asarray(calibration.predict(truth, keys))
-    synthetic = {k: list(map(float, zeta[i])) for i, k in enumerate(keys)}
-    fit = calibration.calibrate(keys, start=calibration.default_start(), measured=synthetic, max_steps=30,
-                                tol=1e-12)
-    assert float(fit.loss) < 1e-6
-    for name in calibration.NAMES:
-        assert float(getattr(fit.closure, name)) == pytest.approx(float(getattr(truth, name)), rel=0.03)
+    """Synthetic Table 4 from a known closure, fitted from elsewhere: the fit finds it.
+    (In a fresh process, as pdjax runs every fit: see ``calibration.leave_one_out``.)"""
+    proc = subprocess.run([sys.executable, "-c", _RECOVERY], capture_output=True, text=True, timeout=1200,
+                          env={**os.environ, "EQX_ON_ERROR": "nan"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["loss"] < 1e-6
+    for name, value in (("contact_modulus", 3e8), ("restitution", 0.5), ("pressure_scale", 2.0)):
+        assert got[name] == pytest.approx(value, rel=0.03), name
 
 
 def test_calibrate_rejects_withheld_keys():
