@@ -8,6 +8,7 @@ import math
 
 import jax.numpy as jnp
 
+from pdjax._linalg import lstsq3
 from pdjax._smooth import safe_sqrt
 from pdjax._validate import check_range
 
@@ -128,7 +129,7 @@ def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
     y = 1.0 / jnp.where(use, receptance, 1.0) ** 2 * peak**2
     root_weight = jnp.where(use, (receptance / peak) ** 2, 0.0)  # √(weights), no √0 in the tangent
     basis = jnp.stack([x**2, x, jnp.ones_like(x)], axis=-1) * root_weight[:, None]
-    a, b, c = jnp.linalg.lstsq(basis, y * root_weight)[0]
+    a, b, c = lstsq3(basis, y * root_weight)  # plain XLA: no LAPACK call to wedge a batched fit
     fn2 = jnp.sqrt(c / a)
     one_minus = -b / (2.0 * jnp.sqrt(a * c))
     zeta = safe_sqrt(0.5 * (1.0 - one_minus))

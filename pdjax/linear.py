@@ -19,6 +19,7 @@ import math
 
 import jax.numpy as jnp
 
+from pdjax import _linalg
 from pdjax.damping import mode_bands
 from pdjax.frf import half_power_fit
 from pdjax.impact import resting_contact
@@ -43,26 +44,43 @@ def _matrices(sys: ModalSystem):
 
 def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
     """Lines ω (rad/s), displacement per unit force x (lines, modes+spheres), the shear's
-    converged equivalent damping matrix, the shear-free damping matrix and the force PSD."""
-    n, j = sys.num_modes, sys.num_spheres
-    mass, stiffness, damping = _matrices(sys)
-    force = jnp.concatenate([sys.phi_force, jnp.zeros(j)]).astype(complex)
-    psi = jnp.concatenate([sys.psi_shear, jnp.zeros((j, sys.psi_shear.shape[1]))])
+    converged equivalent damping matrix, the shear-free damping matrix and the force PSD.
+
+    The spheres are condensed out exactly (their block of K − ω²M + iωC is diagonal and
+    they carry no force): each acts on the modes as the apparent mass
+    −ω² m g/(k − ω²m + iωc), g = k + iωc, so every line solves a (modes × modes) system
+    instead of a (modes + spheres)² one (~10× faster, equal to ~1e-13); x of the spheres
+    follows as g φᵀx_q/(k − ω²m + iωc). The lines' systems are solved by ``_linalg.solve``.
+    """
+    n = sys.num_modes
+    _, damping = _matrices(sys)[1:]
+    _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
+    phi = sys.phi_spheres
+    psi = sys.psi_shear
     w = 2.0 * math.pi * jnp.asarray(freqs)
     df = freqs[1] - freqs[0]
     psd = force_rms**2 / band_hz
+    g = k[None] + 1j * w[:, None] * c[None]  # (lines, spheres)
+    d = k[None] - w[:, None] ** 2 * sys.sphere_mass[None] + 1j * w[:, None] * c[None]
+    apparent = -(w[:, None] ** 2) * sys.sphere_mass[None] * g / d
+    base = (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None]
+            + jnp.einsum("kj,lj,mj->lkm", phi, apparent, phi))
+    structural = jnp.diag(2.0 * sys.zeta * sys.omega)
+    force = jnp.broadcast_to(sys.phi_force.astype(complex), (w.shape[0], n))
 
-    def solve(c):
-        a = stiffness[None] - w[:, None, None] ** 2 * mass[None] + 1j * w[:, None, None] * c[None]
-        return jnp.linalg.solve(a, jnp.broadcast_to(force, (w.shape[0], n + j))[..., None])[..., 0]
+    def solve(c_modal):  # pdjax._linalg: LAPACK-free when several devices could wedge its thread pool
+        return _linalg.solve(base + 1j * w[:, None, None] * c_modal[None], force)
 
-    shear = jnp.zeros_like(damping)
+    shear = jnp.zeros((n, n))
     for _ in range(iterations if psi.shape[1] else 0):
-        rate = (1j * w[:, None] * solve(damping + shear)) @ psi  # slip-rate per unit strain rate at each node
+        rate = (1j * w[:, None] * solve(structural + shear)) @ psi  # slip-rate per unit strain rate at each node
         sigma = sys.layer_spacing * jnp.sqrt(psd * df * jnp.sum(jnp.abs(rate) ** 2, axis=0))
         coefficient = sys.shear_weight * sys.layer_spacing * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
         shear = (psi * coefficient) @ psi.T
-    return w, solve(damping + shear), shear, damping, psd
+    xq = solve(structural + shear)
+    xs = g * (xq @ phi) / d
+    full_shear = jnp.zeros_like(damping).at[:n, :n].set(shear)
+    return w, jnp.concatenate([xq, xs], axis=1), full_shear, damping, psd
 
 
 def linear_frf(sys: ModalSystem, freqs, force_rms=10.0, band_hz=6400.0, iterations=6):
