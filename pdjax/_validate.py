@@ -13,6 +13,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+#: How pdjax's traced (run-time) checks fail: "default" (equinox's, ``EQX_ON_ERROR``:
+#: normally raise through a host callback) or "nan" (no callback: the checked value becomes
+#: NaN). Set with ``traced_checks`` before tracing; the CLI uses "nan" with its persistent
+#: compilation cache, which cannot store executables with host callbacks (pdjax.cache).
+_TRACED_ON_ERROR = "default"
+
+
+def traced_checks(mode=None):
+    """Set (``mode`` "default" or "nan") and/or **return** how traced checks fail."""
+    global _TRACED_ON_ERROR
+    if mode is not None:
+        if mode not in ("default", "nan"):
+            raise ValueError(f"traced_checks mode = {mode!r} is not one of 'default', 'nan'")
+        _TRACED_ON_ERROR = mode
+    return _TRACED_ON_ERROR
+
+
+def error_if(x, pred, message):
+    """``eqx.error_if`` under the mode of ``traced_checks``."""
+    return eqx.error_if(x, pred, message, on_error=_TRACED_ON_ERROR)
+
 
 class PdjaxInputError(ValueError):
     """A physical parameter outside its allowed range."""
@@ -56,7 +77,7 @@ def check_range(x, name, lo=-math.inf, hi=math.inf, unit="", lo_open=False, hi_o
     bad_lo = (x <= lo) if lo_open else (x < lo)
     bad_hi = (x >= hi) if hi_open else (x > hi)
     message = f"{name} is outside the allowed range {allowed}{unit_s} (or not finite)"
-    return eqx.error_if(x, jnp.any(bad_lo | bad_hi | ~jnp.isfinite(x)), message)
+    return error_if(x, jnp.any(bad_lo | bad_hi | ~jnp.isfinite(x)), message)
 
 
 def warn_if(condition, message):

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from pdjax._smooth import safe_sqrt, smoothstep
-from pdjax._validate import _concrete, check_range, warn_if
+from pdjax._validate import _concrete, check_range, error_if, warn_if
 from pdjax.material import DIAMETER_RANGE, PRESSURE_COEFFICIENT, WALL_FRICTION, Material, internal_friction
 
 #: Filling ratios of the two regular layer packings (Fig. 4) and after settling (Section 3.3).
@@ -110,6 +110,10 @@ def check_bed_in_hole(bed: ParticleBed, hole: Hole):
     warn_if(bed.diameter > hole.diameter / 5.0,
             "particle diameter exceeds a fifth of the hole diameter: outside the paper's validity range "
             "(Section 3.1); the layered-bed model may be inaccurate")
+    layers = fill_height(bed.packing, hole.radius) / layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
+    if _concrete(layers) is not None:  # eagerly here; under jit layer_heights checks it at run time
+        check_range(layers, "layers in the bed (fill height / layer spacing)", 0.0, bed.max_layers,
+                    unit="(build the ParticleBed with a larger max_layers)")
 
 
 def layer_spacing(filling_ratio, particle_radius):
@@ -192,9 +196,9 @@ def layer_interfaces(bed: ParticleBed, hole: Hole):
     """
     s = layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
     height = fill_height(bed.packing, hole.radius)
-    height = eqx.error_if(height, height / s > bed.max_layers,
-                          "the bed has more layers than max_layers: build the ParticleBed with a larger "
-                          "max_layers")
+    height = error_if(height, height / s > bed.max_layers,
+                      "the bed has more layers than max_layers: build the ParticleBed with a larger "
+                      "max_layers")
     index = jnp.arange(1, bed.max_layers + 1, dtype=jnp.float64)
     y = index * s
     weight = smoothstep((height - y) / s)

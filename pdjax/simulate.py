@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax._validate import check_range
+from pdjax._validate import _concrete, check_range, error_if
 from pdjax.beam import EMPTY_BEAM_DAMPING, Beam, free_free_shapes
 from pdjax.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, resting_contact, wall_contacts
 from pdjax.packing import ParticleBed, check_bed_in_hole, layer_spacing
@@ -301,6 +301,10 @@ def default_max_steps(sys: ModalSystem, duration):
     return int(100 * float(duration) * f_max) + 1000
 
 
+class SimulationError(RuntimeError):
+    """The solve did not reach the end (step budget exhausted or step collapse)."""
+
+
 def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, atol=1e-15, max_steps=None,
              solver=None, adjoint=None, progress=False, throw=True):
     """Integrate the coupled model from rest for ``duration`` s; sample at ``sample_rate`` Hz.
@@ -346,12 +350,17 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
     status = jnp.where(sol.result == diffrax.RESULTS.successful, 0,
                        jnp.where(sol.result == diffrax.RESULTS.max_steps_reached, 1, 2))
     if throw:
-        ys = eqx.error_if(ys, status == 1,
-                          f"simulation hit max_steps={max_steps} before the end: pass a larger max_steps, a shorter "
-                          "duration, looser rtol/atol, or a softer contact_modulus")
-        ys = eqx.error_if(ys, status == 2,
-                          "simulation failed (step size collapsed or non-finite state): loosen rtol/atol, raise "
-                          "contact_smoothing or slip_rate_smoothing, or check the inputs")
+        messages = {1: f"simulation hit max_steps={max_steps} before the end: pass a larger max_steps, a shorter "
+                       "duration, looser rtol/atol, or a softer contact_modulus",
+                    2: "simulation failed (step size collapsed or non-finite state): loosen rtol/atol, raise "
+                       "contact_smoothing or slip_rate_smoothing, or check the inputs"}
+        code = _concrete(status)
+        if code is not None:  # eager call: raise here, no host callback in the compiled solve
+            if int(code) in messages:
+                raise SimulationError(messages[int(code)])
+        else:  # under jit/vmap/grad: a runtime check (equinox host callback)
+            for value, message in messages.items():
+                ys = error_if(ys, status == value, message)
     ledger = {name: ys["ledger"][:, i] for i, name in enumerate(LEDGER[:4])}
     power = {name: ys["power"][:, i] for i, name in enumerate(LEDGER[:4])}
     return Response(ts, ys["x"].T, ys["v"].T, ys["a"].T, ys["f"], ledger, power, ys["stored"],
