@@ -29,10 +29,11 @@ def _lines(bands):
     return jnp.arange(0.5 * float(lo[0]), float(hi[-1]), calibration.SETTINGS["resolution_hz"])
 
 
-@eqx.filter_jit
 def _evaluate(closure, beam, bands, freqs, diameter, packing):
     """ζ of modes 1–5, natural frequencies, accelerance at point #1 and the mechanisms'
-    mean dissipated power for one configuration (the calibrated linearised route)."""
+    mean dissipated power for one configuration (the calibrated linearised route). The beam
+    and bands must be concrete (``modal_system`` checks positions against the length):
+    ``predictions`` compiles it with them as constants."""
     s = calibration.SETTINGS
     kwargs = {"force_rms": s["force_rms_n"], "band_hz": s["band_hz"], "iterations": s["iterations"]}
     sys_ = closure.system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, packing))
@@ -50,10 +51,11 @@ def predictions(closure=None, keys=KEYS, progress=None):
     bands = calibration._bands(beam)
     freqs = _lines(bands)
     out = {}
+    evaluate = eqx.filter_jit(lambda c, f, d, p: _evaluate(c, beam, bands, f, d, p))  # one compilation
     for i, key in enumerate(keys):
         if progress is not None:
             progress(f"[{i + 1}/{len(keys)}] {key[0]} mm, packing {key[1]:.0%}")
-        f, z, frf, power = _evaluate(closure, beam, bands, freqs, key[0] * 1e-3, key[1])
+        f, z, frf, power = evaluate(closure, freqs, jnp.asarray(key[0] * 1e-3), jnp.asarray(key[1]))
         out[key] = {"frequency_hz": np.asarray(f), "zeta": np.asarray(z), "frf": np.asarray(frf),
                     "power": {k: float(v) for k, v in power.items()}}
     empty = closure.system(beam, None)
