@@ -133,9 +133,15 @@ def _damping(args):
             f, z = (np.asarray(a) for a in plate_damping(system, modes=count, measurement=measurement,
                                                          force_rms=level, iterations=4))
         else:
+            import equinox as eqx
+
+            from pdjax.damping import mode_bands
             from pdjax.linear import linear_damping
 
-            f, z = (np.asarray(a) for a in linear_damping(system, modes=5, force_rms=level, iterations=4))
+            # one compiled function (cached between runs), not hundreds of eager op compilations
+            bands = tuple(tuple(float(x) for x in b) for b in mode_bands(system.elastic_frequencies_hz(5)))
+            f, z = (np.asarray(a) for a in eqx.filter_jit(linear_damping)(system, modes=5, force_rms=level,
+                                                                           iterations=4, bands=bands))
         route = "linear"
     else:
         from pdjax.damping import frf_damping
@@ -262,6 +268,15 @@ def _reproduce(args):
               progress=None if args.quiet else say)
 
 
+def _bench(args):
+    from pdjax import bench
+
+    def say(text):
+        print(text, file=sys.stderr, flush=True)
+
+    bench.main(quick=args.quick, json_path=args.json, say=None if args.quiet else say)
+
+
 def _modes(args):
     import numpy as np
 
@@ -302,6 +317,9 @@ def _model_args(p):
 def build_parser():
     parser = _Parser(prog="pdjax", description="Differentiable particle-damping models.")
     parser.add_argument("--version", action="version", version="pdjax 0.1.0")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="no persistent compilation cache (default: on, in $XDG_CACHE_HOME/pdjax/jax or "
+                             "~/.cache/pdjax/jax; PDJAX_CACHE_DIR moves it, PDJAX_NO_CACHE=1 turns it off)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     p = sub.add_parser("audit", help="magnitude audit of each damping mechanism on the paper's beam")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
@@ -314,6 +332,12 @@ def build_parser():
                    help="with --recalibrate: also refit without each configuration (about 6x longer)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_reproduce)
+
+    p = sub.add_parser("bench", help="benchmarks: prediction, sweep, gradient, memory, NumPy/SciPy ratio, scaling")
+    p.add_argument("--json", metavar="OUT", help="write the figures to OUT (JSON) and OUT with .md (table)")
+    p.add_argument("--quick", action="store_true", help="tiny mode: reduced grid and sizes (seconds, for tests)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=_bench)
 
     p = sub.add_parser("damping", help="calibrated modal damping ratios of the paper's beam or plate")
     _model_args(p)
@@ -372,7 +396,7 @@ def _apply_config(parser, argv):
     if "--config" not in argv or argv.index("--config") + 1 >= len(argv):
         return
     path = argv[argv.index("--config") + 1]
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices.get(argv[0])
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices.get(_command(argv))
     if sub is None:
         return
     try:
@@ -399,19 +423,29 @@ def _apply_config(parser, argv):
     sub.set_defaults(**values)
 
 
+def _command(argv):
+    """The subcommand in ``argv`` (the first word that is not an option)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def main(argv=None):
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         _apply_config(parser, argv)
     except ValueError as exc:
-        print(f"pdjax {argv[0]}: error: {exc}", file=sys.stderr)
+        print(f"pdjax {_command(argv)}: error: {exc}", file=sys.stderr)
         return 2
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    from pdjax import cache
+    from pdjax._validate import traced_checks
+
+    previous = traced_checks()
     try:
+        cache.enable(args.no_cache)
         args.func(args)
     except Exception as exc:  # one line, no traceback
         text = str(exc).strip()
@@ -421,6 +455,8 @@ def main(argv=None):
                         f"diameter_mm={args.diameter_mm}, packing={args.packing}]")
         print(f"pdjax {args.command}: error: {message}", file=sys.stderr)
         return 2
+    finally:
+        traced_checks(previous)  # the command's setting ends with it (main may be called in-process)
     return 0
 
 

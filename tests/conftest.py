@@ -3,11 +3,17 @@
 Importing pdjax first switches JAX to float64, which every tolerance below relies on.
 """
 
+import os
+
 import jax
 
 import pdjax  # noqa: F401  (enables jax_enable_x64 before any array is created)
 
 assert jax.config.jax_enable_x64, "importing pdjax must enable float64"
+
+# In-process CLI tests must not write to the user's compilation cache (pdjax.cache); the
+# cache's own tests run the CLI in subprocesses with an explicit environment.
+os.environ.setdefault("PDJAX_NO_CACHE", "1")
 
 #: The paper's beam hole: 6 mm diameter, 500 mm long (Section 7).
 HOLE_DIAMETER = 6e-3

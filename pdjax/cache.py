@@ -1,0 +1,53 @@
+"""Persistent compilation cache of the ``pdjax`` command line (docs/MODEL.md §14).
+
+The CLI keeps XLA executables between runs in ``cache_dir()``:
+``$PDJAX_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/pdjax/jax``, else
+``~/.cache/pdjax/jax``. ``PDJAX_NO_CACHE=1`` or ``pdjax --no-cache …`` turns it off.
+
+JAX does not write executables that contain host callbacks to the cache, and
+``eqx.error_if`` (pdjax's run-time range checks under ``jit``/``vmap``) is one. So with the
+cache on, ``enable`` sets ``pdjax._validate.traced_checks("nan")``: a failing traced check
+then returns NaN instead of calling back to the host (the same as equinox's
+``EQX_ON_ERROR=nan``, for pdjax's checks only). The CLI keeps its clear errors because it
+validates every input eagerly, in Python, before anything is traced (``check_range`` on
+concrete values, the bed's layer count in ``check_bed_in_hole``, the simulation's status
+after an eager solve), and it reports any non-finite result.
+"""
+
+import os
+
+
+def cache_dir():
+    """The cache folder (not created)."""
+    if os.environ.get("PDJAX_CACHE_DIR"):
+        return os.environ["PDJAX_CACHE_DIR"]
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "pdjax", "jax")
+
+
+def disabled(flag=False):
+    """True if ``flag`` (``--no-cache``) or ``PDJAX_NO_CACHE`` is set to anything but 0/empty."""
+    return bool(flag) or os.environ.get("PDJAX_NO_CACHE", "") not in ("", "0")
+
+
+def enable(no_cache=False):
+    """Switch the persistent cache on (unless ``disabled(no_cache)``); **returns** its folder
+    or None. Call before the first compilation; it imports jax."""
+    if disabled(no_cache):
+        import jax
+
+        jax.config.update("jax_enable_compilation_cache", False)
+        return None
+    import jax
+
+    from pdjax._validate import traced_checks
+
+    traced_checks("nan")
+
+    path = cache_dir()
+    os.makedirs(path, exist_ok=True)
+    jax.config.update("jax_enable_compilation_cache", True)
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path
