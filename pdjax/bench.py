@@ -1,0 +1,440 @@
+"""``pdjax bench``: timings of the calibrated prediction route, its gradient, the time-domain
+route and batched scale-out, against plain NumPy/SciPy ports of the same model run in the
+same process (docs/MODEL.md §14). It asserts nothing; it reports.
+
+Every figure comes from running; each section records the load average when it ran
+(``os.getloadavg``: 1, 5, 15 min), because on a shared machine wall times move with it.
+
+JSON fields (``--json OUT``; a Markdown table goes to OUT with ``.md``):
+
+* ``schema`` "pdjax-bench/1", ``quick`` (bool), ``machine`` {cpu_model, cores, cpu_affinity,
+  platform, python, jax, jaxlib, equinox, diffrax, numpy, scipy, devices}, ``settings``
+  (the calibrated route's SETTINGS, lines, grid of the quick mode);
+* ``results`` {section: {…, "load_average": [1, 5, 15 min]}} with sections
+  ``single`` (compile_s, run_s: one design's ζ modes 1–5 at points #1–#3),
+  ``sweep`` (configurations, predictions, compile_s, run_s: the Table-4 sweep),
+  ``gradient`` (forward_s, gradient_s, ratio: reverse-mode ∂/∂(d, Θ, closure) of Σ log ζ),
+  ``memory`` (peak temporary bytes of the sweep's gradient with and without
+  ``jax.checkpoint`` per configuration, from XLA's ``memory_analysis``, and run times),
+  ``numpy`` (loop_s_per_design, vectorised_s_per_design, speed ratios, max differences),
+  ``time_domain`` (steps_per_s, sim_s_per_wall_s, reference ratio, agreement) and
+  ``scaling`` (rows of designs, chunk, run_s, s_per_design);
+* ``targets`` {name: {target, value, met}}.
+"""
+
+import functools
+import importlib.util
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pdjax import calibration, io, scale
+from pdjax.material import TUNGSTEN_CARBIDE
+from pdjax.packing import ParticleBed
+
+SCHEMA = "pdjax-bench/1"
+#: One design for the single-prediction and gradient figures: 0.5 mm, Θ = 0.9.
+DESIGN = (0.5e-3, 0.9)
+#: Quick mode: lines up to 1.5 kHz (modes 1–2), a few designs, short simulations.
+QUICK_TOP_HZ = 1500.0
+
+
+def load_average():
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def machine():
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    versions = {}
+    for name in ("jaxlib", "equinox", "diffrax", "numpy", "scipy"):
+        try:
+            versions[name] = __import__(name).__version__
+        except ImportError:
+            versions[name] = None
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cpu_model": cpu, "cores": os.cpu_count(), "cpu_affinity": affinity, "platform": platform.platform(),
+            "python": platform.python_version(), "jax": jax.__version__, **versions,
+            "devices": [str(d) for d in jax.devices()]}
+
+
+def _timed(fn, *args, repeat=3):
+    """Median wall time of ``repeat`` calls of an already-compiled ``fn`` (and its last result)."""
+    times, out = [], None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        out = jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), out
+
+
+def _compile(fn, *args):
+    """(seconds to lower and compile, compiled executable)."""
+    start = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    return time.perf_counter() - start, compiled
+
+
+# ---------------------------------------------------------------- NumPy/SciPy references
+
+
+def numpy_system(system):
+    return {name: np.asarray(getattr(system, name)) for name in (
+        "omega", "zeta", "phi_force", "phi_measure", "phi_spheres", "psi_shear", "shear_weight", "layer_spacing",
+        "sphere_mass", "sphere_stiffness", "sphere_alpha", "gravity")}
+
+
+def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, vectorised=False, condensed=False):
+    """``pdjax.linear.linear_frf`` as a straightforward NumPy port: the full (modes +
+    spheres) matrices, ``numpy.linalg.solve`` line by line (``vectorised``: one batched
+    call over the lines), the same fixed point; ``condensed``: line by line on pdjax's
+    condensed (modes × modes) system instead. Accelerance (points, lines)."""
+    n, j = s["omega"].size, s["sphere_mass"].size
+    m, k, alpha, g = s["sphere_mass"], s["sphere_stiffness"], s["sphere_alpha"], float(s["gravity"])
+    delta = (m * g / k) ** (2.0 / 3.0)
+    k_lin, c_lin = 1.5 * k * np.sqrt(delta), alpha * np.sqrt(m * k) * delta**0.25
+    phi = s["phi_spheres"]
+
+    def coupling(v):
+        return np.block([[(phi * v) @ phi.T, -phi * v], [-(phi * v).T, np.diag(v)]])
+
+    stiffness = coupling(k_lin)
+    stiffness[:n, :n] += np.diag(s["omega"] ** 2)
+    damping = coupling(c_lin)
+    damping[:n, :n] += np.diag(2.0 * s["zeta"] * s["omega"])
+    mass = np.diag(np.concatenate([np.ones(n), m]))
+    force = np.concatenate([s["phi_force"], np.zeros(j)]).astype(complex)
+    psi = np.concatenate([s["psi_shear"], np.zeros((j, s["psi_shear"].shape[1]))])
+    w = 2.0 * math.pi * np.asarray(freqs)
+    df = freqs[1] - freqs[0]
+    psd = force_rms**2 / band_hz
+
+    g = k_lin[None] + 1j * w[:, None] * c_lin[None]
+    apparent = -(w[:, None] ** 2) * m[None] * g / (g - w[:, None] ** 2 * m[None])
+    modal_k = np.diag(s["omega"] ** 2)
+    modal_c = np.diag(2.0 * s["zeta"] * s["omega"])
+
+    def solve(c):
+        if condensed:  # c's modal block minus the spheres' contact damping (folded into `apparent`)
+            c_modal = modal_c + (c - damping)[:n, :n]
+            x = np.empty((w.size, n), complex)
+            for i, wi in enumerate(w):
+                a = modal_k - wi**2 * np.eye(n) + (phi * apparent[i]) @ phi.T + 1j * wi * c_modal
+                x[i] = np.linalg.solve(a, force[:n])
+            return np.concatenate([x, np.zeros((w.size, j))], axis=1)
+        if vectorised:
+            a = stiffness[None] - w[:, None, None] ** 2 * mass[None] + 1j * w[:, None, None] * c[None]
+            return np.linalg.solve(a, np.broadcast_to(force, (w.size, n + j))[..., None])[..., 0]
+        x = np.empty((w.size, n + j), complex)
+        for i, wi in enumerate(w):
+            x[i] = np.linalg.solve(stiffness - wi**2 * mass + 1j * wi * c, force)
+        return x
+
+    shear = np.zeros_like(damping)
+    for _ in range(iterations if psi.shape[1] else 0):
+        rate = (1j * w[:, None] * solve(damping + shear)) @ psi
+        sigma = s["layer_spacing"] * np.sqrt(psd * df * np.sum(np.abs(rate) ** 2, axis=0))
+        coefficient = s["shear_weight"] * s["layer_spacing"] * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
+        shear = (psi * coefficient) @ psi.T
+    x = solve(damping + shear)
+    return -(w**2) * (x[:, :n] @ s["phi_measure"]).T
+
+
+def numpy_half_power_fit(freqs, frf, f_lo, f_hi, level=0.5):
+    """``pdjax.frf.half_power_fit`` (accelerance) in NumPy: the same weighted quadratic fit."""
+    w = 2.0 * math.pi * freqs
+    receptance = np.abs(frf) / np.where(w > 0, w, 1.0) ** 2
+    band = (freqs >= f_lo) & (freqs <= f_hi)
+    p = int(np.argmax(np.where(band, receptance, 0.0)))
+    peak = receptance[p]
+    use = band & ((receptance >= level * peak) | (np.abs(np.arange(freqs.size) - p) <= 2))
+    top = freqs[band].max()
+    x = (freqs[use] / top) ** 2
+    y = peak**2 / receptance[use] ** 2
+    root_weight = (receptance[use] / peak) ** 2
+    basis = np.stack([x**2, x, np.ones_like(x)], axis=-1) * root_weight[:, None]
+    a, b, c = np.linalg.lstsq(basis, y * root_weight, rcond=None)[0]
+    one_minus = -b / (2.0 * math.sqrt(a * c))
+    return top * (c / a) ** 0.25, math.sqrt(max(0.5 * (1.0 - one_minus), 0.0))
+
+
+def numpy_predict(arrays, problem, vectorised=False, condensed=False):
+    """ζ (3 points, 5 modes) of one design through the NumPy port, from its system's arrays
+    (``numpy_system``: assembled by pdjax, as data, outside the timing)."""
+    st = calibration.SETTINGS
+    freqs = np.asarray(problem.freqs)
+    frf = numpy_linear_frf(arrays, freqs, st["force_rms_n"], st["band_hz"], st["iterations"], vectorised, condensed)
+    return np.array([[numpy_half_power_fit(freqs, frf[m], a, b)[1] for a, b in zip(*problem.bands)]
+                     for m in range(frf.shape[0])])
+
+
+# ---------------------------------------------------------------- sections
+
+
+def bench_single(closure, problem):
+    d, p = (jnp.asarray(x) for x in DESIGN)
+    compile_s, fn = _compile(lambda c, d, p: scale.predict_one(c, problem, d, p), closure, d, p)
+    run_s, z = _timed(fn, closure, d, p)
+    return {"design": {"diameter_m": DESIGN[0], "packing": DESIGN[1]}, "compile_s": compile_s, "run_s": run_s,
+            "zeta_point1": np.asarray(z)[0].tolist(), "load_average": load_average()}
+
+
+def bench_sweep(closure, problem):
+    d = jnp.array([k[0] * 1e-3 for k in scale.TABLE4_KEYS])
+    p = jnp.array([k[1] for k in scale.TABLE4_KEYS])
+    compile_s, fn = _compile(lambda c, d, p: scale._batched(c, problem, d, p), closure, d, p)
+    run_s, z = _timed(fn, closure, d, p, repeat=2)
+    return {"definition": "9 (diameter, packing) configurations of Table 4 x 3 measurement points = 27 "
+                          "predictions of zeta modes 1-5 (one linearised solve per configuration gives all 3 "
+                          "points), one jit(vmap)",
+            "configurations": len(scale.TABLE4_KEYS), "predictions": 3 * len(scale.TABLE4_KEYS),
+            "compile_s": compile_s, "run_s": run_s, "zeta": np.asarray(z).tolist(), "load_average": load_average()}
+
+
+def _objective(problem):
+    """Design objective: Σ over modes of log ζ at point #1, of (diameter, Θ, closure)."""
+
+    def f(x, closure):
+        return jnp.sum(jnp.log(scale.predict_one(closure, problem, x[0], x[1])[0]))
+
+    return f
+
+
+def bench_gradient(closure, problem):
+    f = _objective(problem)
+    x = jnp.asarray(DESIGN)
+    _, fwd = _compile(f, x, closure)
+    fwd_s, value = _timed(fwd, x, closure)
+    compile_s, grad = _compile(jax.value_and_grad(f, argnums=(0, 1)), x, closure)
+    grad_s, (value2, (gx, gc)) = _timed(grad, x, closure)
+    return {"objective": "sum over modes 1-5 of log zeta at point #1, d/d(diameter, packing, closure)",
+            "forward_s": fwd_s, "gradient_compile_s": compile_s, "gradient_s": grad_s, "ratio": grad_s / fwd_s,
+            "value": float(value), "d_diameter": float(gx[0]), "d_packing": float(gx[1]),
+            "d_closure": {n: float(getattr(gc, n)) for n in calibration.NAMES}, "load_average": load_average()}
+
+
+def bench_memory(closure, problem, quick):
+    """Gradient of Σ log ζ over the sweep's configurations, evaluated one configuration at a
+    time (``lax.map``), with and without ``jax.checkpoint`` around the per-configuration
+    function: XLA's peak temporary bytes and the run time of each."""
+    keys = scale.TABLE4_KEYS[:3] if quick else scale.TABLE4_KEYS
+    d = jnp.array([k[0] * 1e-3 for k in keys])
+    p = jnp.array([k[1] for k in keys])
+
+    def total(closure, checkpoint):
+        one = functools.partial(scale.predict_one, closure, problem)
+
+        def per_config(dp):
+            return jnp.sum(jnp.log(one(dp[0], dp[1])))
+
+        per_config = jax.checkpoint(per_config) if checkpoint else per_config
+        return jnp.sum(jax.lax.map(per_config, jnp.stack([d, p], axis=1)))
+
+    out = {"configurations": len(keys)}
+    for label, flag in (("plain", False), ("checkpoint", True)):
+        compile_s, fn = _compile(jax.grad(lambda c, flag=flag: total(c, flag)), closure)
+        stats = fn.memory_analysis()
+        run_s, _ = _timed(fn, closure, repeat=1)
+        out[label] = {"temp_bytes": int(stats.temp_size_in_bytes), "compile_s": compile_s, "run_s": run_s}
+    forward = jax.jit(lambda c: total(c, False)).lower(closure).compile()
+    out["forward_temp_bytes"] = int(forward.memory_analysis().temp_size_in_bytes)
+    out["memory_ratio_plain_over_checkpoint"] = out["plain"]["temp_bytes"] / out["checkpoint"]["temp_bytes"]
+    out["load_average"] = load_average()
+    return out
+
+
+def bench_numpy(closure, problem, sweep, single, quick):
+    keys = scale.TABLE4_KEYS[-1:] if quick else scale.TABLE4_KEYS[::4]  # 3 designs in full mode
+    ours = {k: np.asarray(sweep["zeta"])[scale.TABLE4_KEYS.index(k)] for k in keys}
+    out = {"designs": [list(k) for k in keys]}
+    arrays = {k: numpy_system(closure.system(problem.beam, ParticleBed(TUNGSTEN_CARBIDE, k[0] * 1e-3, k[1])))
+              for k in keys}
+    for label, vectorised, condensed in (("loop", False, False), ("vectorised", True, False),
+                                         ("condensed_loop", False, True)):
+        start = time.perf_counter()
+        ref = {k: numpy_predict(arrays[k], problem, vectorised, condensed) for k in keys}
+        per = (time.perf_counter() - start) / len(keys)
+        diff = max(float(np.max(np.abs(ref[k] - ours[k]))) for k in keys)
+        rel = max(float(np.max(np.abs(ref[k] - ours[k]) / np.maximum(np.abs(ref[k]), 1e-300))) for k in keys)
+        out[label] = {"s_per_design": per, "max_abs_diff_zeta": diff, "max_rel_diff_zeta": rel,
+                      "ratio_vs_pdjax_single": per / single["run_s"],
+                      "ratio_vs_pdjax_sweep": per / (sweep["run_s"] / sweep["configurations"])}
+    out["note"] = ("NumPy ports: 'loop' solves the full (modes+spheres) system line by line with numpy.linalg.solve "
+                   "(the straightforward port); 'vectorised' makes one batched numpy.linalg.solve call per pass; "
+                   "'condensed_loop' loops over lines on pdjax's condensed (modes x modes) system. "
+                   "Both include the half-power fits, not the system assembly (done by pdjax beforehand, as "
+                   "data); pdjax's times include its assembly.")
+    out["load_average"] = load_average()
+    return out
+
+
+def _bench_simulate_module():
+    """benchmarks/bench_simulate.py of the source tree (its solve_ivp reference), or None."""
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_simulate.py"
+    if not path.exists():
+        return None
+    spec = importlib.util.spec_from_file_location("pdjax_bench_simulate", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def bench_time_domain(closure, quick):
+    try:
+        bs = _bench_simulate_module()
+    except ImportError as exc:  # scipy missing
+        return {"skipped": f"benchmarks/bench_simulate.py unavailable: {exc}", "load_average": load_average()}
+    if bs is None:
+        return {"skipped": "benchmarks/bench_simulate.py not found (installed without the source tree)",
+                "load_average": load_average()}
+    from pdjax.beam import paper_beam
+    from pdjax.excitation import BandLimitedRandom
+
+    duration, ref_duration = (0.02, 0.005) if quick else (0.2, 0.02)
+    system = closure.system(paper_beam(), ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=bs.NUM_MODES)
+    force = BandLimitedRandom(10.0, 6400.0, duration=1.0, seed=0)
+    _, long = bs.run_pdjax(system, force, duration)
+    short, short_t = bs.run_pdjax(system, force, ref_duration)
+    model = bs.NumpyModel(system, force)
+    sol, ref = bs.run_reference(model, ref_duration, np.asarray(short.ts))
+    agree = bs.particle_agreement(short, sol, model)
+    return {"case": "paper's beam, 0.5 mm WC, packing 1.0 (non-chaotic), 10 N RMS random force, calibrated closure",
+            "duration_s": duration, "compile_s": long["compile_s"], "run_s": long["run_s"], "steps": long["steps"],
+            "steps_per_s": long["steps_per_wall_s"], "sim_s_per_wall_s": long["sim_s_per_wall_s"],
+            "reference_duration_s": ref_duration, "reference_wall_s": ref["wall_s"],
+            "pdjax_wall_s_same_duration": short_t["run_s"],
+            "ratio_reference_over_pdjax": ref["wall_s_per_sim_s"] / short_t["wall_s_per_sim_s"],
+            "agreement_max_rel_diff": max(agree["rel_diff"].values()), "load_average": load_average()}
+
+
+def bench_scaling(closure, problem, sizes, chunk):
+    rng = np.random.default_rng(0)
+    rows = []
+    scale.evaluate(np.full(chunk, 3e-4), np.full(chunk, 0.9), closure, problem, chunk=chunk)  # compile once
+    for n in sizes:
+        d = rng.uniform(0.1e-3, 0.5e-3, n)
+        p = rng.uniform(0.5, 1.0, n)
+        start = time.perf_counter()
+        z = scale.evaluate(d, p, closure, problem, chunk=chunk)
+        run = time.perf_counter() - start
+        rows.append({"designs": n, "chunk": chunk, "run_s": run, "s_per_design": run / n,
+                     "finite": bool(np.all(np.isfinite(z))), "load_average": load_average()})
+    return {"rows": rows, "devices": len(jax.devices()), "lines": int(problem.freqs.size),
+            "note": "chunked, sharded scale.evaluate; compile excluded (one warm-up call); every chunk has the same "
+                    "shape (the last is padded), so nothing recompiles and a batch below the chunk costs a chunk"}
+
+
+def run(quick=False, say=None):
+    """Run every section; **returns** the result dict (see the module docstring)."""
+    say = say or (lambda text: None)
+    closure = calibration.load()
+    problem = scale.Problem.paper(top_hz=QUICK_TOP_HZ) if quick else scale.Problem.paper()
+    full_problem = problem
+    results = {}
+    say("single design ...")
+    results["single"] = bench_single(closure, problem)
+    say("Table-4 sweep ...")
+    results["sweep"] = bench_sweep(closure, problem)
+    say("gradient ...")
+    results["gradient"] = bench_gradient(closure, problem)
+    say("gradient memory with and without checkpointing ...")
+    results["memory"] = bench_memory(closure, problem, quick)
+    say("NumPy reference ...")
+    results["numpy"] = bench_numpy(closure, full_problem, results["sweep"], results["single"], quick)
+    say("time-domain route and its solve_ivp reference ...")
+    results["time_domain"] = bench_time_domain(closure, quick)
+    sizes = (1, 8) if quick else (1, 8, 64, 512)
+    say(f"batched scaling over {sizes} designs ...")
+    results["scaling"] = bench_scaling(closure, problem, sizes, chunk=8)
+    record = {"schema": SCHEMA, "quick": quick, "machine": machine(),
+              "settings": {**calibration.SETTINGS, "lines": int(problem.freqs.size), "top_hz": problem.top_hz},
+              "results": results}
+    record["targets"] = targets(results)
+    return record
+
+
+def targets(results):
+    loop = results["numpy"]["loop"]
+    t = {"sweep_after_compile_s": {"target": "< 60", "value": results["sweep"]["run_s"]},
+         "gradient_over_forward": {"target": "<= 4", "value": results["gradient"]["ratio"]},
+         "numpy_loop_over_pdjax_single": {"target": ">= 20", "value": loop["ratio_vs_pdjax_single"]},
+         "numpy_loop_over_pdjax_sweep": {"target": ">= 20", "value": loop["ratio_vs_pdjax_sweep"]}}
+    td = results["time_domain"]
+    if "ratio_reference_over_pdjax" in td:
+        t["solve_ivp_over_pdjax_time_domain"] = {"target": ">= 20", "value": td["ratio_reference_over_pdjax"]}
+    for v in t.values():
+        op, bound = v["target"].split()
+        v["met"] = bool({"<": v["value"] < float(bound), "<=": v["value"] <= float(bound),
+                         ">=": v["value"] >= float(bound)}[op])
+    return t
+
+
+def markdown(record):
+    r = record["results"]
+    la = lambda sec: "/".join(f"{x:.1f}" for x in r[sec]["load_average"])  # noqa: E731
+    lines = [f"pdjax bench ({'quick' if record['quick'] else 'full'}), {record['machine']['cpu_model']}, "
+             f"{record['machine']['cores']} cores, jax {record['machine']['jax']}, "
+             f"{record['settings']['lines']} lines", "", "| figure | value | load avg (1/5/15 min) |", "|---|---|---|"]
+
+    def row(name, value, sec):
+        lines.append(f"| {name} | {value} | {la(sec)} |")
+
+    s, w, g, m, n = r["single"], r["sweep"], r["gradient"], r["memory"], r["numpy"]
+    row("one design: compile / run", f"{s['compile_s']:.2f} s / {s['run_s'] * 1e3:.1f} ms", "single")
+    row(f"Table-4 sweep ({w['predictions']} predictions): compile / run",
+        f"{w['compile_s']:.2f} s / {w['run_s']:.3f} s", "sweep")
+    row("gradient / forward (one design)", f"{g['gradient_s'] * 1e3:.1f} / {g['forward_s'] * 1e3:.1f} ms = "
+        f"{g['ratio']:.2f}x", "gradient")
+    row(f"sweep gradient peak temp memory, plain / checkpoint ({m['configurations']} configs)",
+        f"{m['plain']['temp_bytes'] / 2**20:.1f} / {m['checkpoint']['temp_bytes'] / 2**20:.1f} MiB "
+        f"(run {m['plain']['run_s']:.2f} / {m['checkpoint']['run_s']:.2f} s)", "memory")
+    for label in ("loop", "vectorised", "condensed_loop"):
+        v = n[label]
+        row(f"NumPy {label}: s per design, ratio vs pdjax single / sweep",
+            f"{v['s_per_design']:.3f} s, {v['ratio_vs_pdjax_single']:.1f}x / {v['ratio_vs_pdjax_sweep']:.1f}x "
+            f"(max |dζ| {v['max_abs_diff_zeta']:.1e})", "numpy")
+    td = r["time_domain"]
+    if "steps_per_s" in td:
+        row("time domain: steps/s, simulated s per wall s",
+            f"{td['steps_per_s']:.3g}, {td['sim_s_per_wall_s']:.3g}", "time_domain")
+        row("time domain: solve_ivp / pdjax", f"{td['ratio_reference_over_pdjax']:.1f}x "
+            f"(agreement {td['agreement_max_rel_diff']:.1e})", "time_domain")
+    else:
+        lines.append(f"| time domain | {td['skipped']} | |")
+    for x in r["scaling"]["rows"]:
+        lines.append(f"| {x['designs']} designs (chunk {x['chunk']}, {r['scaling']['devices']} device(s)) | "
+                     f"{x['run_s']:.3f} s ({x['s_per_design'] * 1e3:.1f} ms/design) | "
+                     f"{'/'.join(f'{y:.1f}' for y in x['load_average'])} |")
+    lines += ["", "| target | value | met |", "|---|---|---|"]
+    for name, v in record["targets"].items():
+        lines.append(f"| {name} {v['target']} | {v['value']:.3g} | {'yes' if v['met'] else 'NO'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(quick=False, json_path=None, say=None):
+    record = run(quick, say)
+    table = markdown(record)
+    sys.stdout.write(table)
+    if json_path:
+        io.write_json(json_path, record)
+        md = os.path.splitext(json_path)[0] + ".md"
+        io.write_text(md, table)
+        sys.stdout.write(f"wrote {json_path} and {md}\n")
+    return record
+
+
+if __name__ == "__main__":
+    main("--quick" in sys.argv, next((a for a in sys.argv[1:] if a.endswith(".json")), None),
+         say=lambda t: print(t, file=sys.stderr))

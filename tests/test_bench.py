@@ -1,0 +1,109 @@
+"""``pdjax bench`` (quick mode writes the documented JSON) and the CLI's persistent
+compilation cache (location, switch, and that the calibrated route's executable is stored)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from pdjax import cache
+from pdjax._validate import check_range, traced_checks
+from pdjax.cli import main
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SECTIONS = {"single": {"compile_s", "run_s"}, "sweep": {"configurations", "predictions", "compile_s", "run_s"},
+            "gradient": {"forward_s", "gradient_s", "ratio"}, "memory": {"plain", "checkpoint"},
+            "numpy": {"loop", "vectorised"}, "time_domain": set(), "scaling": {"rows"}}
+
+
+def test_cache_dir_location(monkeypatch):
+    monkeypatch.delenv("PDJAX_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", "/x/cache")
+    assert cache.cache_dir() == os.path.join("/x/cache", "pdjax", "jax")
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", "/home/u")
+    assert cache.cache_dir() == os.path.join("/home/u", ".cache", "pdjax", "jax")
+    monkeypatch.setenv("PDJAX_CACHE_DIR", "/elsewhere")
+    assert cache.cache_dir() == "/elsewhere"
+
+
+def test_cache_switch(monkeypatch):
+    monkeypatch.delenv("PDJAX_NO_CACHE", raising=False)
+    assert not cache.disabled() and cache.disabled(True)
+    for value, off in (("1", True), ("yes", True), ("0", False), ("", False)):
+        monkeypatch.setenv("PDJAX_NO_CACHE", value)
+        assert cache.disabled() is off
+
+
+def test_traced_checks_nan_mode_has_no_callback_and_is_restored():
+    def f(x):
+        return check_range(x, "x", 0.0, 1.0)
+
+    with pytest.raises(Exception, match="x is outside the allowed range"):
+        jax.block_until_ready(jax.jit(f)(jnp.asarray(2.0)))
+    assert traced_checks() == "default"
+    try:
+        traced_checks("nan")
+        g = jax.jit(lambda x: check_range(x, "x", 0.0, 1.0))
+        assert np.isnan(float(g(jnp.asarray(2.0)))) and float(g(jnp.asarray(0.5))) == 0.5
+        assert "callback" not in g.lower(jnp.asarray(0.5)).as_text()
+    finally:
+        traced_checks("default")
+    with pytest.raises(ValueError, match="traced_checks mode"):
+        traced_checks("off")
+
+
+def _cli(args, env_extra):
+    env = {k: v for k, v in os.environ.items() if k not in ("PDJAX_NO_CACHE", "PDJAX_CACHE_DIR")}
+    env.update(env_extra, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "pdjax.cli", *args], capture_output=True, text=True, env=env,
+                          timeout=600)
+
+
+def test_cli_cache_is_used_and_switched_off(tmp_path):
+    used, off, env_off = tmp_path / "used", tmp_path / "off", tmp_path / "env_off"
+    args = ["damping", "--diameter-mm", "0.3", "--packing", "0.9", "--json"]
+    first = _cli(args, {"PDJAX_CACHE_DIR": str(used)})
+    assert first.returncode == 0, first.stderr[-2000:]
+    names = os.listdir(used)
+    # the calibrated route's compiled function is stored: no host callback blocks it
+    assert any(n.startswith("jit_linear_damping") for n in names), names
+    assert any(n.startswith("jit__assemble") for n in names), names
+    second = _cli(args, {"PDJAX_CACHE_DIR": str(used)})
+    assert second.returncode == 0
+    z1, z2 = ([m["zeta"] for m in json.loads(r.stdout)["modes"]] for r in (first, second))
+    assert z1 == z2
+    assert _cli(["--no-cache", *args], {"PDJAX_CACHE_DIR": str(off)}).returncode == 0
+    assert not off.exists() or not os.listdir(off)
+    assert _cli(args, {"PDJAX_CACHE_DIR": str(env_off), "PDJAX_NO_CACHE": "1"}).returncode == 0
+    assert not env_off.exists() or not os.listdir(env_off)
+
+
+def test_cli_keeps_clear_errors_with_the_cache_on(tmp_path):
+    run = _cli(["damping", "--packing", "1.5"], {"PDJAX_CACHE_DIR": str(tmp_path)})
+    assert run.returncode == 2
+    assert "packing" in run.stderr and "allowed range" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_bench_quick_writes_the_documented_json(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--quiet", "--json", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert record["schema"] == "pdjax-bench/1" and record["quick"] is True
+    assert {"cpu_model", "cores", "jax", "devices"} <= set(record["machine"])
+    for section, fields in SECTIONS.items():
+        assert fields <= set(record["results"][section]), section
+    for section in ("single", "sweep", "gradient", "memory", "numpy", "time_domain"):
+        assert len(record["results"][section]["load_average"]) == 3
+    assert record["results"]["sweep"]["predictions"] == 27
+    assert record["results"]["numpy"]["loop"]["max_abs_diff_zeta"] < 1e-9  # the port gives the same numbers
+    assert [r["designs"] for r in record["results"]["scaling"]["rows"]] == [1, 8]
+    assert all(r["finite"] for r in record["results"]["scaling"]["rows"])
+    assert {"target", "value", "met"} <= set(record["targets"]["gradient_over_forward"])
+    table = (tmp_path / "bench.md").read_text()
+    assert "| target | value | met |" in table and table in capsys.readouterr().out
