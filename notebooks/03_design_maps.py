@@ -33,22 +33,15 @@ beam = paper_beam()
 bands = calibration._bands(beam)
 
 # %% [markdown]
-# One jitted, vmapped evaluation per chunk of eight designs (same shapes: one compilation).
+# The whole grid in one jitted, vmapped evaluation (`pdjax.scale.evaluate` chunks and shards
+# larger batches).
 
 # %%
 diameters = np.linspace(0.1, 0.5, 3 if SMALL else 9)
 packings = np.linspace(0.4, 1.0, 3 if SMALL else 7)
-grid = [(d, p) for d in diameters for p in packings]
-chunk = 8
+d_grid, p_grid = (a.ravel() for a in np.meshgrid(diameters, packings, indexing="ij"))
 batched = jax.jit(lambda d, p: calibration._predict(closure, d, p, beam, bands))
-zeta = []
-for i in range(0, len(grid), chunk):
-    part = grid[i:i + chunk]
-    pad = part + [part[-1]] * (chunk - len(part))  # fixed shape: no recompilation
-    d = jnp.array([k[0] * 1e-3 for k in pad])
-    p = jnp.array([k[1] for k in pad])
-    zeta.append(np.asarray(batched(d, p))[:len(part)])
-zeta = np.concatenate(zeta).reshape(len(diameters), len(packings), 5)
+zeta = np.asarray(batched(jnp.asarray(d_grid * 1e-3), jnp.asarray(p_grid))).reshape(len(diameters), len(packings), 5)
 print("zeta range per mode:", [(float(zeta[..., k].min()), float(zeta[..., k].max())) for k in range(5)])
 
 # %%
@@ -63,12 +56,9 @@ for k, ax in enumerate(axes):
     fig.colorbar(im, ax=ax, label="log10 ζ")
     for d, p in paper.table4("experiment"):
         ax.plot(p, d, "w+", ms=8)
-    if optimum is not None and "design" in optimum:
-        design = optimum["design"]
-        d_opt = design.get("diameter_mm")
-        p_opt = np.mean(design.get("packing", [np.nan]))
-        if d_opt is not None:
-            ax.plot(p_opt, d_opt, "r*", ms=12)
+    if optimum is not None:  # pdjax optimise's record: optimum.physical in SI units
+        physical = optimum["optimum"]["physical"]
+        ax.plot(np.mean(physical["packing"]), float(np.asarray(physical["diameter"])) * 1e3, "r*", ms=12)
     ax.set(title=f"mode {k + 1}", xlabel="packing Θ")
 axes[0].set_ylabel("particle diameter (mm)")
 fig.suptitle("Calibrated damping maps (+ the paper's tested configurations, * the optimiser's design)")

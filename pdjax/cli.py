@@ -155,8 +155,8 @@ def _damping(args):
                           measurement=measurement)
         f, z = np.asarray(est.frequency_hz), np.asarray(est.zeta)
         route = f"frf-{args.method}-{args.peak}"
-    if not np.all(np.isfinite(z)):
-        bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
+    bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
+    if bad and not plate:
         raise RuntimeError(f"no resonance found for modes {bad}: refine --resolution-hz")
     if plate:
         from pdjax.plate_system import particle_mass
@@ -167,11 +167,12 @@ def _damping(args):
     out = {
         "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
         "particle_mass_kg": mass,
-        "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k])} for k in range(len(z))],
+        "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k]) if np.isfinite(z[k]) else None}
+                  for k in range(len(z))],
         "route": route, "material": args.material, "calibrated": not args.uncalibrated,
     }
-    if plate:
-        out.update({"arrangement": args.arrangement, "measurement_point": args.point})
+    if plate:  # merged resonances (the spheres' hump) have no peak of their own: zeta null
+        out.update({"arrangement": args.arrangement, "measurement_point": args.point, "unresolved_modes": bad})
     # plate-only options are left out of the beam's configuration (its hash is unchanged)
     out.update(io.provenance({k: v for k, v in vars(args).items()
                               if k != "func" and not (k in ("arrangement", "point") and v is None)}))
@@ -182,7 +183,8 @@ def _damping(args):
     print(f"{args.structure}{where}: particle mass {out['particle_mass_kg'] * 1e3:.1f} g ({route} route)")
     print(f"{'mode':>4} {'f (Hz)':>9} {'zeta':>9}")
     for m in out["modes"]:
-        print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {m['zeta']:9.5f}")
+        zeta = "unresolved" if m["zeta"] is None else f"{m['zeta']:9.5f}"
+        print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {zeta:>9}")
 
 
 def _simulate(args):

@@ -185,8 +185,11 @@ def test_cli_plate_damping_json_contract(capsys):
         data = json.loads(capsys.readouterr().out)
         assert data["structure"] == "plate" and data["arrangement"] == arrangement and data["route"] == "linear"
         assert [m["mode"] for m in data["modes"]] == list(range(1, 9))
+        unresolved = data["unresolved_modes"]
+        assert all(k >= 6 for k in unresolved)  # only inside the spheres' hump above 2 kHz
         for m in data["modes"]:
-            assert set(m) == {"mode", "frequency_hz", "zeta"} and 0.0 < m["zeta"] < 1.0
+            assert set(m) == {"mode", "frequency_hz", "zeta"}
+            assert m["zeta"] is None if m["mode"] in unresolved else 0.0 < m["zeta"] < 1.0
         f = [m["frequency_hz"] for m in data["modes"]]
         assert f == sorted(f) and 400 < f[0] < 500
         masses[arrangement] = data["particle_mass_kg"]
