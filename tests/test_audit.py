@@ -39,8 +39,15 @@ def test_coulomb_shear_scales_inversely_with_level_and_spheres_do_not(result):
 
 
 def test_figures_quoted_in_model_md(result):
-    """docs/MODEL.md §9: shear falls 9–38× short for 0.5 mm; spheres resonate near 2.1 kHz."""
+    """docs/MODEL.md §9: shear falls 9–38× short for 0.5 mm; §13: under the calibrated
+    closure the seated spheres resonate near 2.4 kHz (0.5 mm) and 5.3 kHz (0.1 mm)."""
+    from pdjax import calibration
+
     ratio = np.asarray(ZETA_05_FULL) / np.asarray(result["zeta_shear"])
     np.testing.assert_allclose(ratio, [14.1, 9.0, 33.6, 24.3, 37.9], rtol=0.01)
-    assert float(result["sphere_frequency_hz"]) == pytest.approx(2124, rel=0.01)
+    c = calibration.load()
+    for d, f in ((0.5e-3, 2392.0), (0.1e-3, 5348.0)):
+        r = audit(paper_beam(), ParticleBed(TUNGSTEN_CARBIDE, d, 1.0), ZETA_05_FULL, contact_modulus=c.contact_modulus,
+                  restitution=c.restitution)
+        assert float(r["sphere_frequency_hz"]) == pytest.approx(f, rel=0.01)
     np.testing.assert_allclose(np.asarray(result["tip_acceleration_g"]), [3.0, 8.4, 2.7, 4.3, 2.9], rtol=0.02)

@@ -101,9 +101,10 @@ def test_prediction_gradient_matches_finite_differences():
 _RECOVERY = """
 import json, numpy as np, jax.numpy as jnp
 from pdjax import calibration
-truth = calibration.Closure(jnp.asarray(3e8), jnp.asarray(0.5), jnp.asarray(2.0))
+truth = calibration.Closure(jnp.asarray(2.5e8), jnp.asarray(0.5), jnp.asarray(1.0))
 keys = [(0.1, 1.0), (0.5, 0.5), (0.5, 1.0)]
 zeta = np.asarray(calibration.predict(truth, keys))
+assert np.all(np.isfinite(zeta) & (zeta > 0)), zeta
 synthetic = {k: list(map(float, zeta[i])) for i, k in enumerate(keys)}
 fit = calibration.calibrate(keys, start=calibration.default_start(), measured=synthetic, max_steps=30, tol=1e-12)
 print(json.dumps({"loss": float(fit.loss), **{n: float(getattr(fit.closure, n)) for n in calibration.NAMES}}))
@@ -119,7 +120,7 @@ def test_calibration_recovers_a_known_closure():
     assert proc.returncode == 0, proc.stderr[-2000:]
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     assert got["loss"] < 1e-6
-    for name, value in (("contact_modulus", 3e8), ("restitution", 0.5), ("pressure_scale", 2.0)):
+    for name, value in (("contact_modulus", 2.5e8), ("restitution", 0.5), ("pressure_scale", 1.0)):
         assert got[name] == pytest.approx(value, rel=0.03), name
 
 
@@ -137,8 +138,8 @@ def test_linearised_route_agrees_with_the_time_domain_simulation():
     sys_ = CLOSURE.system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=4)
     _, z_lin = linear_damping(sys_, modes=3, resolution_hz=1.0, force_rms=s["force_rms_n"],
                               iterations=s["iterations"])
-    # a short record (one 0.5 s period after 0.1 s): 2 Hz lines still resolve mode 1's 6 Hz bandwidth
-    est = frf_damping(sys_, modes=3, force_rms=s["force_rms_n"], resolution_hz=2.0, averages=1, transient=0.1)
+    # a short record (one 1 s period after 0.15 s) at the calibration's 1 Hz lines
+    est = frf_damping(sys_, modes=3, force_rms=s["force_rms_n"], resolution_hz=1.0, averages=1, transient=0.15)
     ratio = np.asarray(est.zeta) / np.asarray(z_lin)
     assert np.all(np.abs(np.log(ratio)) < math.log(1.15)), ratio
     ledger = {k: float(v[-1]) for k, v in est.response.ledger.items()}

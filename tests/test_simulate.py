@@ -119,7 +119,7 @@ def test_grad_of_damping_ratio_through_simulation(beam):
     def zeta(diameter, packing):
         sys = modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, packing), num_modes=3,
                            spheres_per_hole=2, shear_nodes=8)
-        r = simulate(sys, Impulse(2.0, 2e-4), duration, 8192.0, rtol=1e-8, max_steps=max_steps)
+        r = simulate(sys, Impulse(0.2, 2e-4), duration, 8192.0, rtol=1e-8, max_steps=max_steps)
         return ring_down(r.acceleration[0], 8192.0, edges[0], edges[1], window=(0.02, 0.15))[1]
 
     d0, t0 = 0.3e-3, 0.7
@@ -189,10 +189,10 @@ def test_batch_flags_a_failing_member_and_keeps_the_others(beam):
     the values of its own single run; nothing is silently NaN."""
     from pdjax.simulate import simulate_batch, stack_systems
 
-    bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)  # full packing: not chaotic, so comparable
+    bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)  # full packing at the test level: seated, not chaotic
     systems = [modal_system(beam, bed, num_modes=3, spheres_per_hole=2, shear_nodes=8, contact_modulus=e)
-               for e in (1e9, 1e12)]
-    force = BandLimitedRandom(10.0, 6400.0, duration=0.01)
+               for e in (1e8, 1e11)]
+    force = BandLimitedRandom(0.5, 6400.0, duration=0.01)
     single = [simulate(s, force, 0.005, FS, max_steps=20_000, throw=False) for s in systems]
     steps = [int(r.num_steps) for r in single]
     assert steps[0] < steps[1], steps  # the stiffer contact needs more steps: give it too few
