@@ -465,21 +465,15 @@ def _apply_config(parser, argv):
 
     Errors name the file and the key (or the line and column, for malformed TOML).
     """
-    import tomllib
-
     if "--config" not in argv or argv.index("--config") + 1 >= len(argv):
         return
     path = argv[argv.index("--config") + 1]
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices.get(_command(argv))
     if sub is None or sub.get_default("own_config"):  # optimise reads its own study configuration
         return
-    try:
-        with open(path, "rb") as f:
-            table = tomllib.load(f)
-    except OSError as exc:
-        raise ValueError(f"config {path}: cannot read ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"config {path}: malformed TOML: {exc}") from None
+    from pdjax.io import read_toml
+
+    table = read_toml(path)
     actions = {a.dest: a for a in sub._actions if a.dest not in ("help", "config", "func")}
     values = {}
     for key, value in table.items():

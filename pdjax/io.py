@@ -65,6 +65,20 @@ def write_csv(path, header, columns, config=None):
     write_text(path, buf.getvalue())
 
 
+def read_toml(path):
+    """The table of the TOML file ``path``; ``ValueError`` naming the file (and, for
+    malformed TOML, the line and column) if it cannot be read."""
+    import tomllib
+
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except OSError as exc:
+        raise ValueError(f"config {path}: cannot read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"config {path}: malformed TOML: {exc}") from None
+
+
 def save_figure(fig, path):
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format=os.path.splitext(path)[1].lstrip(".") or "png")

@@ -55,20 +55,12 @@ def load_config(path=None, overrides=None):
 
     **Raises** ``ValueError`` with one line naming the file, the key, the value and the range.
     """
-    import tomllib
-
     from pdjax.material import PARTICLE_MATERIALS
 
     where = f"config {path}" if path else "config"
     table = {}
     if path is not None:
-        try:
-            with open(path, "rb") as f:
-                table = tomllib.load(f)
-        except OSError as exc:
-            raise ValueError(f"config {path}: cannot read ({exc.strerror})") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"config {path}: malformed TOML: {exc}") from None
+        table = io.read_toml(path)
     table.update(overrides or {})
     config = {k: v[0] for k, v in DEFAULTS.items()}
     for key, value in table.items():
