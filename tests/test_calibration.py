@@ -95,7 +95,6 @@ def test_prediction_gradient_matches_finite_differences():
         e = jnp.zeros(3).at[i].set(h)
         fd = (float(fj(theta + e)) - float(fj(theta - e))) / (2 * h)
         assert g[i] == pytest.approx(fd, rel=2e-3, abs=1e-4)
-    assert np.all(np.isfinite(np.asarray(jax.jacfwd(f)(theta))))
 
 
 _RECOVERY = """

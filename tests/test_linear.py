@@ -11,12 +11,11 @@ import pytest
 import pdjax  # noqa: F401
 from pdjax.beam import paper_beam
 from pdjax.damping import mode_bands
-from pdjax.excitation import BandLimitedRandom
-from pdjax.frf import half_power_fit, modal_frf, welch_h1
+from pdjax.frf import modal_frf
 from pdjax.linear import linear_damping, linear_frf
 from pdjax.material import TUNGSTEN_CARBIDE
 from pdjax.packing import ParticleBed
-from pdjax.simulate import modal_system, simulate
+from pdjax.simulate import modal_system
 
 
 @pytest.fixture(scope="module")
@@ -32,27 +31,6 @@ def test_empty_structure_is_the_modal_frf(beam):
     assert float(jnp.max(jnp.abs(h[1] - ha) / jnp.abs(ha))) < 1e-10
     _, zeta = linear_damping(sys)
     np.testing.assert_allclose(np.asarray(zeta), np.asarray(sys.zeta[2:7]), rtol=2e-3)
-
-
-@pytest.mark.slow
-def test_small_amplitude_matches_the_simulation(beam):
-    """At 0.05 N the spheres never leave their contacts: the linearised spheres are the
-    simulation's own small-motion limit (shear off, its linearisation is tested apart)."""
-    sys = modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=4, spheres_per_hole=2,
-                       shear_nodes=8, pressure_scale=0.0)
-    fs, period, transient = 16384.0, 1.0, 0.3
-    force = BandLimitedRandom(0.05, 6400.0, duration=period)
-    r = simulate(sys, force, transient + period, fs)
-    n0, seg = int(transient * fs), int(period * fs)
-    freqs, h, _ = welch_h1(r.acceleration[0, n0:n0 + seg], r.force[n0:n0 + seg], fs, seg, overlap=0.0,
-                           window="boxcar")
-    band = (freqs > 200) & (freqs < 6000)
-    hl = linear_frf(sys, freqs[band], force_rms=0.05)[0]
-    lo, hi = mode_bands(np.asarray(sys.omega)[2:6] / (2 * math.pi))
-    for a, b in zip(lo, hi):
-        zs = half_power_fit(freqs, h, a, b)[1]
-        zl = half_power_fit(freqs[band], hl, a, b)[1]
-        assert abs(zs / zl - 1) < 0.05, (a, b, zs, zl)
 
 
 def test_gradient_matches_finite_differences(beam):

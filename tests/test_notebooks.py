@@ -1,5 +1,5 @@
 """Every notebook in notebooks/ runs top to bottom (percent-format scripts, jupytext-style),
-in its reduced form (PDJAX_NOTEBOOK_SMALL=1), in a fresh process; any error fails."""
+in its reduced form (PDJAX_NOTEBOOK_SMALL=1), each in a fresh process; any error fails."""
 
 import os
 import pathlib
@@ -16,11 +16,24 @@ def test_there_are_four_notebooks():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_runs(path, tmp_path):
-    env = {**os.environ, "PDJAX_NOTEBOOK_SMALL": "1", "MPLBACKEND": "Agg"}
-    proc = subprocess.run([sys.executable, str(path)], cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    figures = list((tmp_path / "out" / "notebooks").glob("*.png"))
-    assert figures, "the notebook wrote no figure"
+def test_notebooks_run(tmp_path):
+    """All four, two at a time (each is mostly single-threaded compilation)."""
+    root = str(pathlib.Path(__file__).resolve().parent.parent)  # importable also without an install
+    env = {**os.environ, "PDJAX_NOTEBOOK_SMALL": "1", "MPLBACKEND": "Agg",
+           "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)}
+    pending, running, failures = list(NOTEBOOKS), [], []
+    while pending or running:
+        while pending and len(running) < 2:
+            path = pending.pop(0)
+            cwd = tmp_path / path.stem
+            cwd.mkdir()
+            running.append((path, cwd, subprocess.Popen([sys.executable, str(path)], cwd=cwd, env=env,
+                                                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                                        text=True)))
+        path, cwd, proc = running.pop(0)
+        _, err = proc.communicate(timeout=600)
+        if proc.returncode != 0:
+            failures.append(f"{path.name}: {err[-2000:]}")
+        elif not list((cwd / "out" / "notebooks").glob("*.png")):
+            failures.append(f"{path.name}: wrote no figure")
+    assert not failures, "\n".join(failures)
