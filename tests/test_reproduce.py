@@ -1,0 +1,52 @@
+"""`pdjax reproduce`, the main job: the Table-4 comparison, its files and its numbers."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from pdjax import calibration, paper
+from pdjax.cli import main
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    assert main(["reproduce", "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_writes_the_table_the_summary_and_the_figures(run):
+    rows = list(csv.DictReader(line for line in (run / "table4.csv").read_text().splitlines()
+                               if not line.startswith("#")))
+    assert len(rows) == 45  # 3 sizes x 3 packings x 5 modes
+    withheld = [r for r in rows if float(r["diameter_mm"]) == 0.3]
+    assert withheld and all(np.isnan(float(r["zeta_experiment"])) for r in withheld)  # never filled in
+    measured = paper.table4("experiment")
+    for r in rows:
+        key = (float(r["diameter_mm"]), float(r["packing"]))
+        if key in measured:
+            assert float(r["zeta_experiment"]) == measured[key][int(r["mode"]) - 1]
+        assert 0.0 < float(r["zeta_pdjax"]) < 1.0
+    names = {p.name for p in run.glob("*.png")}
+    assert names == {"fig17_empty_vs_filled.png", "fig18_20_frf_by_size.png", "damping_per_mode.png", "parity.png"}
+    assert not list(run.glob(".tmp-*"))
+
+
+def test_summary_scores_are_the_shipped_ones_and_the_trends_are_measured(run):
+    summary = json.loads((run / "summary.json").read_text())
+    record = calibration.record()
+    assert summary["score"]["overall"] == pytest.approx(record["score"]["overall"], abs=2e-3)
+    assert summary["paper_score"]["by_diameter"]["0.5"] == pytest.approx(0.095, abs=1e-3)
+    assert summary["leave_one_out_score"]["overall"] == pytest.approx(record["leave_one_out"]["score"]["overall"])
+    trends = summary["trends"]
+    assert trends["grows_with_size"] and trends["mode5_max"] == 1.0
+    shear = trends["shear_fraction"]
+    assert all(shear[f"{d} mm, 100%"] > shear[f"{d} mm, 50%"] for d in (0.1, 0.3, 0.5))  # grows with packing
+
+
+def test_leave_one_out_needs_recalibrate(capsys):
+    assert main(["reproduce", "--leave-one-out", "--out", "unused"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--recalibrate" in err
