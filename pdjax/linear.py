@@ -92,15 +92,28 @@ def linear_frf(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_B
     0–``band_hz`` Hz (white); ``iterations`` of the shear linearisation's fixed point.
     """
     w, x, *_ = _response(sys, freqs, force_rms, band_hz, iterations)
-    return -(w**2) * (x[:, :sys.num_modes] @ sys.phi_measure).T
+    return _accelerance(sys, w, x)
 
 
 def linear_dissipation(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
     """Mean power (W) dissipated by each mechanism under the random force of ``linear_frf``:
     ``{"structural", "shear", "impact"}`` (impact: the spheres' contact damping), from
     ∫ S_F v̄ᵀ C v df over the lines."""
-    n = sys.num_modes
+    return linear_response(sys, freqs, force_rms, band_hz, iterations)[1]
+
+
+def linear_response(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
+    """``(linear_frf(...), linear_dissipation(...))`` from one solve of the lines."""
     w, x, shear, damping, psd = _response(sys, freqs, force_rms, band_hz, iterations)
+    return _accelerance(sys, w, x), _power_split(sys, freqs, w, x, shear, damping, psd)
+
+
+def _accelerance(sys, w, x):
+    return -(w**2) * (x[:, :sys.num_modes] @ sys.phi_measure).T
+
+
+def _power_split(sys, freqs, w, x, shear, damping, psd):
+    n = sys.num_modes
     v = 1j * w[:, None] * x
     df = freqs[1] - freqs[0]
 

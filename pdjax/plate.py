@@ -253,19 +253,8 @@ def evaluate(plate: Plate, coefficients, x, y):
     the coefficients times 1, 1/m², 1/m², 1/m²; shape (*points) for (N²,) coefficients,
     (K, *points) for (N², K).
     """
-    n = plate.basis_size
-    x, y = jnp.broadcast_arrays(jnp.asarray(x, jnp.float64), jnp.asarray(y, jnp.float64))
-    X, dX, ddX = beam_basis(x, plate.length, n)
-    Y, dY, ddY = beam_basis(y, plate.width, n)
-    c = jnp.asarray(coefficients)
-    vector = c.ndim == 1
-    c = c.reshape(n, n, -1)
-
-    def field(u, v):
-        return jnp.einsum("mnk,m...,n...->k...", c, u, v)
-
-    out = (field(X, Y), field(ddX, Y), field(X, ddY), field(dX, dY))
-    return tuple(o[0] for o in out) if vector else out
+    # (w, w_xx, w_yy, w_xy): (derivative order in x, in y) of each field
+    return _fields(plate, coefficients, x, y, ((0, 0), (2, 0), (0, 2), (1, 1)))
 
 
 def evaluate_slopes(plate: Plate, coefficients, x, y):
@@ -274,14 +263,19 @@ def evaluate_slopes(plate: Plate, coefficients, x, y):
     **Returns** ``(w_x, w_y)`` in the unit of the coefficients per m; shape (*points) for
     (N²,) coefficients, (K, *points) for (N², K).
     """
+    return _fields(plate, coefficients, x, y, ((1, 0), (0, 1)))
+
+
+def _fields(plate: Plate, coefficients, x, y, orders):
+    """Σ c_mn X_m^(p)(x) Y_n^(q)(y) for each derivative order (p, q) in ``orders``."""
     n = plate.basis_size
     x, y = jnp.broadcast_arrays(jnp.asarray(x, jnp.float64), jnp.asarray(y, jnp.float64))
-    X, dX, _ = beam_basis(x, plate.length, n)
-    Y, dY, _ = beam_basis(y, plate.width, n)
+    bx = beam_basis(x, plate.length, n)
+    by = beam_basis(y, plate.width, n)
     c = jnp.asarray(coefficients)
     vector = c.ndim == 1
     c = c.reshape(n, n, -1)
-    out = tuple(jnp.einsum("mnk,m...,n...->k...", c, u, v) for u, v in ((dX, Y), (X, dY)))
+    out = tuple(jnp.einsum("mnk,m...,n...->k...", c, bx[p], by[q]) for p, q in orders)
     return tuple(o[0] for o in out) if vector else out
 
 

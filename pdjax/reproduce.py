@@ -16,7 +16,7 @@ import numpy as np
 from pdjax import calibration, io, paper
 from pdjax.beam import paper_beam
 from pdjax.frf import half_power_fit
-from pdjax.linear import linear_dissipation, linear_frf
+from pdjax.linear import linear_frf, linear_response
 from pdjax.material import TUNGSTEN_CARBIDE
 from pdjax.packing import ParticleBed, particle_mass
 
@@ -38,10 +38,10 @@ def _evaluate(closure, beam, bands, freqs, diameter, packing):
     s = calibration.SETTINGS
     kwargs = {"force_rms": s["force_rms_n"], "band_hz": s["band_hz"], "iterations": s["iterations"]}
     sys_ = closure.system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, packing))
-    frf = linear_frf(sys_, freqs, **kwargs)[0]
+    frf, power = linear_response(sys_, freqs, **kwargs)  # one solve for both
+    frf = frf[0]
     fz = [half_power_fit(freqs, frf, a, b) for a, b in zip(*bands)]
-    return (jnp.stack([f for f, _ in fz]), jnp.stack([z for _, z in fz]), frf,
-            linear_dissipation(sys_, freqs, **kwargs))
+    return jnp.stack([f for f, _ in fz]), jnp.stack([z for _, z in fz]), frf, power
 
 
 def predictions(closure=None, keys=KEYS, progress=None):
