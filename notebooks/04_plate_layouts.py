@@ -28,11 +28,11 @@ OUT = os.path.join("out", "notebooks")
 MODES = 8
 plate = paper_plate(basis_size=8 if SMALL else 12)
 bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)
-fractions = (0.6, 1.0) if SMALL else (0.2, 0.4, 0.6, 0.8, 1.0)
+fractions = (0.8, 1.0) if SMALL else (0.2, 0.4, 0.6, 0.8, 1.0)
 
 # %% [markdown]
 # Full arrangement (the paper's arrangement 1) and the partial layout at each fill fraction
-# (0.6 is the paper's arrangement 2).
+# (0.8 is the paper's arrangement 2: it holds the measured 402 g; the printed 3/5 holds 302 g).
 
 # %%
 layouts = {"full": plate_system(plate, bed, "full", num_modes=10)}
@@ -52,7 +52,7 @@ for name, sys in layouts.items():
 fig, axes = plt.subplots(1, 2, figsize=(11, 4))
 modes = np.arange(1, MODES + 1)
 for name, (mass, _f, z) in results.items():
-    style = {"lw": 2.0} if name in ("full", "partial 0.6") else {"lw": 0.8, "alpha": 0.7}
+    style = {"lw": 2.0} if name in ("full", "partial 0.8") else {"lw": 0.8, "alpha": 0.7}
     axes[0].semilogy(modes, z, "o-", label=f"{name} ({mass * 1e3:.0f} g)", **style)
 axes[0].set(xlabel="elastic mode", ylabel="ζ at point #2", title="Modal damping by layout")
 axes[0].legend(fontsize=7)
@@ -66,9 +66,9 @@ partial = [(results[f"partial {fr:.1f}"][0], high(results[f"partial {fr:.1f}"][2
 axes[1].plot([m * 1e3 for m, _ in partial], [v for _, v in partial], "s-", label="partial layout, by fill fraction")
 full_mass, _, full_z = results["full"]
 axes[1].plot([full_mass * 1e3], [high(full_z)], "k*", ms=12, label="full (arrangement 1)")
-m2 = results["partial 0.6"][0]
-axes[1].plot([m2 * 1e3], [high(results["partial 0.6"][2])], "ro", mfc="none", ms=12,
-             label="arrangement 2 (3/5 length)")
+m2 = results["partial 0.8"][0]
+axes[1].plot([m2 * 1e3], [high(results["partial 0.8"][2])], "ro", mfc="none", ms=12,
+             label="arrangement 2 (402 g)")
 axes[1].set(xlabel="particle mass (g)", ylabel="mean log10 ζ, modes 6-8", title="High-frequency damping vs mass")
 axes[1].legend(fontsize=7)
 fig.tight_layout()

@@ -76,17 +76,23 @@ STRUCTURES = ("beam", "plate")
 def _resolve_structure(args):
     """Check --structure/--arrangement/--point and fill the per-structure defaults in place."""
     from pdjax._validate import check_range
-    from pdjax.plate_system import ARRANGEMENTS
+    from pdjax.plate_system import ARRANGEMENTS, PARTIAL_FRACTION
 
     if args.structure not in STRUCTURES:
         raise ValueError(f"structure = {args.structure!r} is not one of {', '.join(map(repr, STRUCTURES))}")
     plate = args.structure == "plate"
-    if not plate and (args.arrangement is not None or args.point is not None):
-        raise ValueError("--arrangement and --point apply to --structure plate only")
+    fraction = getattr(args, "partial_fraction", None)
+    if not plate and (args.arrangement is not None or args.point is not None or fraction is not None):
+        raise ValueError("--arrangement, --partial-fraction and --point apply to --structure plate only")
     if plate:
         args.arrangement = "full" if args.arrangement is None else args.arrangement
         if args.arrangement not in ARRANGEMENTS:
             raise ValueError(f"arrangement = {args.arrangement!r} is not one of {', '.join(map(repr, ARRANGEMENTS))}")
+        if fraction is not None and args.arrangement != "partial":
+            raise ValueError("--partial-fraction applies to --arrangement partial only")
+        if args.arrangement == "partial":
+            args.partial_fraction = PARTIAL_FRACTION if fraction is None else fraction
+            check_range(args.partial_fraction, "partial_fraction", 0.0, 1.0, lo_open=True)
         args.point = 2 if args.point is None else args.point
         check_range(args.point, "point", 1, 4)
     if args.num_modes is None:
@@ -100,7 +106,7 @@ def _plate_system(args, bed):
     from pdjax.plate_system import plate_system
 
     return plate_system(paper_plate(basis_size=PLATE_BASIS), bed, args.arrangement, num_modes=args.num_modes,
-                        calibrated=not args.uncalibrated)
+                        partial_fraction=getattr(args, "partial_fraction", None), calibrated=not args.uncalibrated)
 
 
 def _particle_mass(bed):
@@ -174,8 +180,9 @@ def _damping(args):
     if plate:  # merged resonances (the spheres' hump) have no peak of their own: zeta null
         out.update({"arrangement": args.arrangement, "measurement_point": args.point, "unresolved_modes": bad})
     # plate-only options are left out of the beam's configuration (its hash is unchanged)
+    plate_only = ("arrangement", "point", "partial_fraction")
     out.update(io.provenance({k: v for k, v in vars(args).items()
-                              if k != "func" and not (k in ("arrangement", "point") and v is None)}))
+                              if k != "func" and not (k in plate_only and v is None)}))
     if args.json:
         print(json.dumps(out))
         return
@@ -391,7 +398,11 @@ def build_parser():
     _model_args(p)
     p.set_defaults(num_modes=None)
     p.add_argument("--arrangement", default=None,
-                   help="plate only: full (every hole, default) or partial (3 holes each way over 3/5 length)")
+                   help="plate only: full (every hole, default) or partial (3 holes each way around the "
+                        "excitation, over --partial-fraction of their length)")
+    p.add_argument("--partial-fraction", type=float, default=None,
+                   help="plate, partial arrangement only: filled fraction of each hole's length (default 0.8, "
+                        "which holds the measured 402 g; the paper prints 3/5, docs/MODEL.md §11)")
     p.add_argument("--point", type=int, default=None,
                    help="plate only: measurement point #1-#4 whose FRF gives the damping (default 2)")
     p.add_argument("--route", choices=("linear", "frf"), default="linear",

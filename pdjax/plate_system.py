@@ -25,7 +25,9 @@ Rayleigh–Ritz modes of the *empty drilled* plate (``pdjax.plate``):
 
 Arrangements (``arrangement_holes``): ``"full"``, every hole filled over its whole length;
 ``"partial"``, the three holes of each direction nearest the excitation point filled over
-``partial_fraction`` (3/5) of their length from the edge nearer the excitation point.
+``partial_fraction`` of their length from the edge nearer the excitation point: 4/5 by
+default, the fraction that holds the measured 402 g (the paper prints 3/5, which holds 302 g
+and cannot hold 402 g at any packing of equal spheres; docs/MODEL.md §11).
 """
 
 import math
@@ -69,8 +71,11 @@ MEASUREMENT_XY = ((0.280, 0.045), (0.205, 0.280), (0.020, 0.255), (0.280, 0.255)
 POINT_2, POINT_4 = 1, 3
 ARRANGEMENTS = ("full", "partial")
 #: Partial arrangement: holes per direction and filled fraction of their length (Section 8).
+#: The fraction is set by the measured mass, 402 g (4/5 gives 402.1 g); the printed 3/5
+#: (``PARTIAL_FRACTION_PRINTED``, 301.9 g) contradicts it (docs/MODEL.md §11).
 PARTIAL_HOLES = 3
-PARTIAL_FRACTION = 0.6
+PARTIAL_FRACTION = 0.8
+PARTIAL_FRACTION_PRINTED = 0.6
 #: Structural damping ratio of the empty drilled plate (not given in the paper): the order
 #: of the empty drilled beam's Table 3 values (0.0006–0.003), an assumption.
 PLATE_STRUCTURAL_DAMPING = 1e-3
@@ -344,11 +349,12 @@ def plate_damping(sys: ModalSystem, modes=8, measurement=POINT_2, resolution_hz=
 
     Resonances within a relative ``merge`` of each other (the square plate's pairs, split
     slightly by a partial fill) share one band: both members report the same peak. A fit
-    whose frequency falls outside its band (no resonance of its own there) gives NaN ζ.
+    whose frequency falls outside its band (no resonance of its own there), or whose ζ is 1
+    or more (no peak: the fit of a curve rising into a neighbour's hump), gives NaN ζ.
     ``kwargs`` go to ``linear_frf`` (``force_rms``, ``band_hz``, ``iterations``).
     """
     lo, hi = mode_bands(resonances(sys, modes), merge)
     f, zeta = _linear_damping(sys, modes, resolution_hz, measurement, bands=(tuple(map(float, lo)),
                                                                             tuple(map(float, hi))), **kwargs)
-    inside = (f >= jnp.asarray(lo)) & (f <= jnp.asarray(hi))
-    return f, jnp.where(inside, zeta, jnp.nan)
+    resolved = (f >= jnp.asarray(lo)) & (f <= jnp.asarray(hi)) & (zeta < 1.0)
+    return f, jnp.where(resolved, zeta, jnp.nan)

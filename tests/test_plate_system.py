@@ -21,6 +21,7 @@ from pdjax.plate import evaluate, evaluate_slopes, modes, paper_plate
 from pdjax.plate_system import (
     EXCITATION_XY,
     MEASUREMENT_XY,
+    PARTIAL_FRACTION_PRINTED,
     arrangement_holes,
     particle_mass,
     plate_system,
@@ -87,13 +88,15 @@ def test_particle_mass_is_the_filled_volume(plate, arrangement, paper_kg):
     if arrangement == "full":
         assert len(holes_x) == len(holes_y) == 4
         assert abs(float(particle_mass(sys)) / paper_kg - 1) < 0.03  # measured 671 g
-    else:  # three holes each way over 3/5 of their length, in the excitation's quarter
+    else:  # three holes each way around the excitation, over 4/5 of their length from its edges
         assert len(holes_x) == len(holes_y) == 3
         for h in holes_x + holes_y:
-            assert float(h.fill_start) == 0.0 and float(h.fill_end) == pytest.approx(0.18)
+            assert float(h.fill_start) == 0.0 and float(h.fill_end) == pytest.approx(0.24)
         assert sorted(0.15 + float(h.lateral) for h in holes_x) == pytest.approx([0.06, 0.12, 0.18])
-        # the literal description cannot hold the measured 402 g (docs/MODEL.md §11)
-        assert float(particle_mass(sys)) < 0.8 * paper_kg
+        assert abs(float(particle_mass(sys)) / paper_kg - 1) < 0.03  # measured 402 g
+        # the printed 3/5 cannot hold the measured 402 g (docs/MODEL.md §11)
+        printed = plate_system(plate, bed(), arrangement, partial_fraction=PARTIAL_FRACTION_PRINTED, **SMALL)
+        assert float(particle_mass(printed)) < 0.8 * paper_kg
 
 
 def test_frequencies_drop_by_the_rayleigh_quotient(plate):
@@ -180,8 +183,10 @@ def test_unknown_arrangement_names_parameter_value_and_choices(plate, capsys):
 @pytest.mark.slow
 def test_cli_plate_damping_json_contract(capsys):
     masses = {}
-    for arrangement in ("full", "partial"):
-        assert main(["damping", "--structure", "plate", "--arrangement", arrangement, "--json"]) == 0
+    # at point #4 the fit in the band of modes 6/7 finds no peak of their own (ζ ≥ 1): null, not 1.01
+    for arrangement, point in (("full", 2), ("partial", 4)):
+        assert main(["damping", "--structure", "plate", "--arrangement", arrangement, "--point", str(point),
+                     "--json"]) == 0
         data = json.loads(capsys.readouterr().out)
         assert data["structure"] == "plate" and data["arrangement"] == arrangement and data["route"] == "linear"
         assert [m["mode"] for m in data["modes"]] == list(range(1, 9))
@@ -196,7 +201,11 @@ def test_cli_plate_damping_json_contract(capsys):
         assert data["config"]["arrangement"] == arrangement and len(data["config_hash"]) == 16
     assert masses["full"] == pytest.approx(BULK * _union_volume(*arrangement_holes(paper_plate(), "full")),
                                            rel=2e-3)
-    assert 0.4 < masses["partial"] / masses["full"] < 0.5
+    assert masses["partial"] / masses["full"] == pytest.approx(402 / 671, rel=0.03)  # the paper's masses
+    # a bad fraction is one line naming it, exit non-zero
+    assert main(["damping", "--structure", "plate", "--arrangement", "partial", "--partial-fraction", "1.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "partial_fraction = 1.5" in err[0]
 
 
 def test_num_modes_must_not_split_a_repeated_pair(plate):
