@@ -32,12 +32,14 @@ def test_cache_dir_location(monkeypatch):
     assert cache.cache_dir() == "/elsewhere"
 
 
-def test_cache_switch(monkeypatch):
+def test_cache_switch(monkeypatch):  # PDJAX_NO_CACHE: the CLI's cache.enable asks this
     monkeypatch.delenv("PDJAX_NO_CACHE", raising=False)
     assert not cache.disabled() and cache.disabled(True)
     for value, off in (("1", True), ("yes", True), ("0", False), ("", False)):
         monkeypatch.setenv("PDJAX_NO_CACHE", value)
         assert cache.disabled() is off
+    monkeypatch.setenv("PDJAX_NO_CACHE", "1")
+    assert cache.enable() is None  # what the CLI calls first: no cache folder is set up
 
 
 def test_traced_checks_nan_mode_has_no_callback_and_is_restored():
@@ -66,7 +68,7 @@ def _cli(args, env_extra):
 
 
 def test_cli_cache_is_used_and_switched_off(tmp_path):
-    used, off, env_off = tmp_path / "used", tmp_path / "off", tmp_path / "env_off"
+    used, off = tmp_path / "used", tmp_path / "off"
     args = ["damping", "--diameter-mm", "0.3", "--packing", "0.9", "--json"]
     first = _cli(args, {"PDJAX_CACHE_DIR": str(used)})
     assert first.returncode == 0, first.stderr[-2000:]
@@ -80,8 +82,6 @@ def test_cli_cache_is_used_and_switched_off(tmp_path):
     assert z1 == z2
     assert _cli(["--no-cache", *args], {"PDJAX_CACHE_DIR": str(off)}).returncode == 0
     assert not off.exists() or not os.listdir(off)
-    assert _cli(args, {"PDJAX_CACHE_DIR": str(env_off), "PDJAX_NO_CACHE": "1"}).returncode == 0
-    assert not env_off.exists() or not os.listdir(env_off)
 
 
 def test_cli_keeps_clear_errors_with_the_cache_on(tmp_path):

@@ -51,11 +51,10 @@ def test_killed_cli_run_leaves_no_torn_result(tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "pdjax.cli", "simulate", "--empty", "--num-modes", "3", "--duration", "0.2",
            "--quiet", "--out", str(out)]
-    subprocess.run(cmd, check=True, capture_output=True)
-    old = {p.name: p.read_bytes() for p in out.iterdir()}
     start = time.time()
     subprocess.run(cmd, check=True, capture_output=True)
     runtime = time.time() - start
+    old = {p.name: p.read_bytes() for p in out.iterdir()}
     for fraction in (0.7, 0.9):
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(fraction * runtime)
