@@ -9,7 +9,6 @@ import math
 import jax.numpy as jnp
 
 from pdjax._linalg import lstsq3
-from pdjax._smooth import safe_sqrt
 from pdjax._validate import check_range
 
 _POWERS = {"displacement": 0, "velocity": 1, "acceleration": 2}
@@ -111,9 +110,11 @@ def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
     giving f_n and ζ of the fitted resonance, whose half-power bandwidth is 2ζf_n. Robust to
     the line-to-line scatter a non-linear (impacting) response puts in an H1 estimate, where
     line crossings (``half_power``) pick noise dips. ``kind`` says what ``frf`` is
-    (accelerance and mobility are divided by (2πf)² or 2πf first). **Returns** ``(f_n, zeta)``;
-    NaN where the fitted quadratic has no real resonance (a·c < 0: the band is dominated by
-    neighbouring modes), which callers must check with ``jnp.isfinite``.
+    (accelerance and mobility are divided by (2πf)² or 2πf first). **Returns** ``(f_n, zeta)``,
+    both NaN where the fitted quadratic has no resonance in the band (not a, c > 0 with
+    0 < ζ < 1 and f_lo ≤ f_n ≤ f_hi): at a mode's node, or in a band holding only a
+    neighbour's flank, the fit otherwise returns ζ ≈ 0 or ≥ 1. The gradient of a resolved
+    fit is finite (double ``where``); callers check ``jnp.isfinite``.
     """
     power = _power(kind)
     w = 2.0 * math.pi * freqs
@@ -130,11 +131,12 @@ def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
     root_weight = jnp.where(use, (receptance / peak) ** 2, 0.0)  # √(weights), no √0 in the tangent
     basis = jnp.stack([x**2, x, jnp.ones_like(x)], axis=-1) * root_weight[:, None]
     a, b, c = lstsq3(basis, y * root_weight)  # plain XLA: no LAPACK call to wedge a batched fit
-    fn2 = jnp.sqrt(c / a)
-    one_minus = -b / (2.0 * jnp.sqrt(a * c))
-    zeta = safe_sqrt(0.5 * (1.0 - one_minus))
-    scale = jnp.where(band, freqs, 1.0).max()
-    return scale * jnp.sqrt(fn2), zeta
+    ok = (a > 0) & (c > 0)
+    a, c = jnp.where(ok, a, 1.0), jnp.where(ok, c, 1.0)
+    zeta2 = 0.5 * (1.0 + b / (2.0 * jnp.sqrt(a * c)))
+    f_n = jnp.where(band, freqs, 1.0).max() * (c / a) ** 0.25
+    ok = ok & (zeta2 > 0) & (zeta2 < 1) & (f_n >= f_lo) & (f_n <= f_hi)
+    return jnp.where(ok, f_n, jnp.nan), jnp.where(ok, jnp.sqrt(jnp.where(ok, zeta2, 0.25)), jnp.nan)
 
 
 def ring_down(signal, sample_rate, f_lo, f_hi, upper=0.5, lower=0.01, window=None):

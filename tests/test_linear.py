@@ -46,3 +46,21 @@ def test_gradient_matches_finite_differences(beam):
     g = jax.grad(zeta3)(d)
     fd = (zeta3(d + h) - zeta3(d - h)) / (2 * h)
     assert np.isfinite(g) and abs(g / fd - 1) < 1e-4, (g, fd)
+
+
+def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(beam):
+    """At the beam's centre (a node of the antisymmetric modes 2 and 4) their fits find no
+    peak: ζ is NaN, not the fit's ≈ 0 or ≥ 1; modes 1, 3, 5 keep their structural ζ and a
+    finite gradient (`half_power_fit` returns NaN for an unresolved band)."""
+    bands = mode_bands(modal_system(beam, None, num_modes=5).elastic_frequencies_hz(5))
+
+    def zeta(z):
+        sys = modal_system(beam, None, num_modes=5, zeta=z, measurement_x=(0.25,))
+        return linear_damping(sys, resolution_hz=1.0, bands=bands)[1]
+
+    z = np.array([0.003, 0.0025, 0.0006, 0.0011, 0.0011])
+    out = np.asarray(zeta(z))
+    assert np.isnan(out[[1, 3]]).all()
+    np.testing.assert_allclose(out[[0, 2, 4]], z[[0, 2, 4]], rtol=5e-3)  # 1 Hz lines
+    g = np.asarray(jax.grad(lambda z: zeta(z)[0])(z))
+    assert np.isfinite(g).all() and abs(g[0] - 1) < 5e-3
