@@ -44,28 +44,31 @@ def _matrices(sys: ModalSystem):
 
 
 def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
-    """Lines ω (rad/s), displacement per unit force x (lines, modes+spheres), the shear's
-    converged equivalent damping matrix, the shear-free damping matrix and the force PSD.
+    """Lines ω (rad/s), modal displacement per unit force x_q (lines, modes), the shear's
+    converged equivalent damping (modes × modes) and the force PSD (N²/Hz).
 
     The spheres are condensed out exactly (their block of K − ω²M + iωC is diagonal and
     they carry no force): each acts on the modes as the apparent mass
     −ω² m g/(k − ω²m + iωc), g = k + iωc, so every line solves a (modes × modes) system
-    instead of a (modes + spheres)² one (~10× faster, equal to ~1e-13); x of the spheres
-    follows as g φᵀx_q/(k − ω²m + iωc). The lines' systems are solved by ``_linalg.solve``.
+    instead of a (modes + spheres)² one (~10× faster, equal to ~1e-13). The lines' systems
+    are solved by ``_linalg.solve``. The slip-rate variance at node n, Σ_l |ψ_nᵀ v_l|²,
+    is ψ_nᵀ Re(Σ_l v̄_l v_lᵀ) ψ_n: one (modes × modes) Gram matrix per pass instead of
+    the rates at every node and line.
     """
     n = sys.num_modes
-    _, damping = _matrices(sys)[1:]
     _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
     phi = sys.phi_spheres
     psi = sys.psi_shear
     w = 2.0 * math.pi * jnp.asarray(freqs)
     df = freqs[1] - freqs[0]
     psd = force_rms**2 / band_hz
-    g = k[None] + 1j * w[:, None] * c[None]  # (lines, spheres)
-    d = k[None] - w[:, None] ** 2 * sys.sphere_mass[None] + 1j * w[:, None] * c[None]
-    apparent = -(w[:, None] ** 2) * sys.sphere_mass[None] * g / d
-    base = (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None]
-            + jnp.einsum("kj,lj,mj->lkm", phi, apparent, phi))
+    m = sys.sphere_mass
+    d = k[None] - w[:, None] ** 2 * m[None] + 1j * w[:, None] * c[None]  # (lines, spheres)
+    apparent = -(w[:, None] ** 2) * m[None] * (k[None] + 1j * w[:, None] * c[None]) / d
+    # Σ_j φ_kj a_j φ_mj as two real products over the spheres: (lines, modes, modes)
+    outer = (phi[:, None, :] * phi[None, :, :]).reshape(n * n, -1).T
+    coupled = (jnp.real(apparent) @ outer + 1j * (jnp.imag(apparent) @ outer)).reshape(-1, n, n)
+    base = coupled + (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None])
     structural = jnp.diag(2.0 * sys.zeta * sys.omega)
     force = jnp.broadcast_to(sys.phi_force.astype(complex), (w.shape[0], n))
 
@@ -74,14 +77,21 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
 
     shear = jnp.zeros((n, n))
     for _ in range(iterations if psi.shape[1] else 0):
-        rate = (1j * w[:, None] * solve(structural + shear)) @ psi  # slip-rate per unit strain rate at each node
-        sigma = sys.layer_spacing * jnp.sqrt(psd * df * jnp.sum(jnp.abs(rate) ** 2, axis=0))
+        v = w[:, None] * solve(structural + shear)  # modal velocity per unit force, up to the factor i
+        gram = jnp.real(v).T @ jnp.real(v) + jnp.imag(v).T @ jnp.imag(v)  # Re Σ_l v̄_l v_lᵀ
+        variance = jnp.maximum(jnp.einsum("kn,km,mn->n", psi, gram, psi), 0.0)
+        sigma = sys.layer_spacing * jnp.sqrt(psd * df * variance)  # RMS slip rate per node, m/s
         coefficient = sys.shear_weight * sys.layer_spacing * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
         shear = (psi * coefficient) @ psi.T
-    xq = solve(structural + shear)
-    xs = g * (xq @ phi) / d
-    full_shear = jnp.zeros_like(damping).at[:n, :n].set(shear)
-    return w, jnp.concatenate([xq, xs], axis=1), full_shear, damping, psd
+    return w, solve(structural + shear), shear, psd
+
+
+def _sphere_displacement(sys, w, xq):
+    """x of the spheres from the modes' x_q (lines, modes): g φᵀx_q/(k − ω²m + iωc)."""
+    _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
+    g = k[None] + 1j * w[:, None] * c[None]
+    d = k[None] - w[:, None] ** 2 * sys.sphere_mass[None] + 1j * w[:, None] * c[None]
+    return g * (xq @ sys.phi_spheres) / d
 
 
 def linear_frf(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
@@ -91,8 +101,8 @@ def linear_frf(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_B
     lives (they are also the quadrature of the slip-rate variance); ``force_rms`` N over
     0–``band_hz`` Hz (white); ``iterations`` of the shear linearisation's fixed point.
     """
-    w, x, *_ = _response(sys, freqs, force_rms, band_hz, iterations)
-    return _accelerance(sys, w, x)
+    w, xq, *_ = _response(sys, freqs, force_rms, band_hz, iterations)
+    return _accelerance(sys, w, xq)
 
 
 def linear_dissipation(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
@@ -104,12 +114,15 @@ def linear_dissipation(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_h
 
 def linear_response(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
     """``(linear_frf(...), linear_dissipation(...))`` from one solve of the lines."""
-    w, x, shear, damping, psd = _response(sys, freqs, force_rms, band_hz, iterations)
-    return _accelerance(sys, w, x), _power_split(sys, freqs, w, x, shear, damping, psd)
+    w, xq, shear, psd = _response(sys, freqs, force_rms, band_hz, iterations)
+    x = jnp.concatenate([xq, _sphere_displacement(sys, w, xq)], axis=1)
+    damping = _matrices(sys)[2]
+    full_shear = jnp.zeros_like(damping).at[:sys.num_modes, :sys.num_modes].set(shear)
+    return _accelerance(sys, w, xq), _power_split(sys, freqs, w, x, full_shear, damping, psd)
 
 
-def _accelerance(sys, w, x):
-    return -(w**2) * (x[:, :sys.num_modes] @ sys.phi_measure).T
+def _accelerance(sys, w, xq):
+    return -(w**2) * (xq @ sys.phi_measure).T
 
 
 def _power_split(sys, freqs, w, x, shear, damping, psd):

@@ -1,5 +1,5 @@
-"""Batched evaluation of many designs on the calibrated linearised route: ``jit(vmap)``,
-chunked (bounded memory, one compilation) and sharded over every device (docs/MODEL.md §16).
+"""Batched evaluation of many designs on the calibrated linearised route: one ``jit``
+of ``lax.map`` over a chunk, (bounded memory, one compilation) and sharded over every device (docs/MODEL.md §16).
 
 A *design* is a particle diameter (m) and packing Θ of tungsten carbide in every hole of
 the paper's beam; its prediction is ζ of modes 1–5 at each of the three measurement
@@ -7,11 +7,12 @@ points, shape (3, 5), from one linearised FRF solve (``pdjax.linear``) and
 ``half_power_fit`` per point and mode, under a ``Closure`` (default: the shipped fit).
 
 * **Chunks.** Designs are evaluated ``chunk`` at a time by one compiled
-  ``vmap`` over a fixed-size chunk; the last chunk is padded (with copies of the last
+  ``lax.map`` over a fixed-size chunk (one design after another: a ``vmap`` was ~1.6×
+  slower per design on CPU, its batched systems do not stay in cache); the last chunk is padded (with copies of the last
   design, dropped afterwards), so every call has the same shapes and nothing recompiles.
-  Peak memory is that of one chunk (~30 MB per design on the full 1 Hz grid).
+  Peak memory is that of one design's lines (~30 MB on the full 1 Hz grid).
 * **Devices.** The chunk's batch axis is laid out over a ``Mesh`` of every device with
-  ``NamedSharding(mesh, P("batch"))`` and each device runs ``vmap`` over its slice
+  ``NamedSharding(mesh, P("batch"))`` and each device maps over its slice
   (``jax.shard_map``); ``chunk`` is rounded up to a multiple of the device count. On one
   CPU, ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` (set before jax is
   imported) splits it into N host devices.
@@ -81,7 +82,10 @@ def predict_one(closure, problem: Problem, diameter, packing):
 
 
 def _batched(closure, problem, diameters, packings):
-    return jax.vmap(lambda d, p: predict_one(closure, problem, d, p))(diameters, packings)
+    """``predict_one`` over a batch, one design after another (``lax.map``): a ``vmap``
+    holds every design's lines at once (~50 MB of 8×8 systems for 9 designs) and ran
+    ~1.6× slower per design on CPU."""
+    return jax.lax.map(lambda dp: predict_one(closure, problem, dp[0], dp[1]), (diameters, packings))
 
 
 #: Compiled functions per (problem, mesh): the beam and its lines are constants of the
@@ -103,7 +107,7 @@ def _compiled(problem, mesh=None):
 
 
 def predict_batch(closure, problem, diameters, packings):
-    """ζ (designs, 3, 5) of a batch in one compiled ``vmap`` (the single-device, unchunked path)."""
+    """ζ (designs, 3, 5) of a batch in one compiled ``lax.map`` (the single-device, unchunked path)."""
     return _compiled(problem)(closure, jnp.asarray(diameters), jnp.asarray(packings))
 
 
@@ -136,7 +140,7 @@ def evaluate(diameters, packings, closure=None, problem=None, chunk=8, mesh=None
     **Arguments:** ``closure`` (default the shipped calibration); ``problem`` (default
     ``Problem.paper()``); ``chunk`` designs per compiled call (rounded up to a multiple of
     the device count; the last chunk is padded); ``mesh`` a one-axis ("batch") ``Mesh``
-    (default every device); ``sharded=False`` runs each chunk as a plain ``jit(vmap)``
+    (default every device); ``sharded=False`` runs each chunk as a plain ``jit(lax.map)``
     on the default device. The result does not depend on ``chunk`` or the devices (tested).
     """
     closure = calibration.load() if closure is None else closure
