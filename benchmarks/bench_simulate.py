@@ -20,6 +20,7 @@ import json
 import math
 import os
 import platform
+import statistics
 import sys
 import tempfile
 import time
@@ -54,15 +55,20 @@ def _simulate(system, force, duration, max_steps):
     return simulate(system, force, duration, sample_rate=SAMPLE_RATE, rtol=RTOL, atol=ATOL, max_steps=max_steps)
 
 
-def run_pdjax(system, force, duration):
-    """Compile+run once, then run again timed. Returns (Response, timings dict)."""
+def run_pdjax(system, force, duration, repeat=3):
+    """Compile+run once, then the median of ``repeat`` timed runs (a run of a short duration
+    lasts ~0.1 s, so one run is at the mercy of a shared machine's momentary load).
+    Returns (Response, timings dict)."""
     max_steps = default_max_steps(system, duration)
     start = time.perf_counter()
     jax.block_until_ready(_simulate(system, force, duration, max_steps))
     first = time.perf_counter() - start
-    start = time.perf_counter()
-    resp = jax.block_until_ready(_simulate(system, force, duration, max_steps))
-    run = time.perf_counter() - start
+    runs = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        resp = jax.block_until_ready(_simulate(system, force, duration, max_steps))
+        runs.append(time.perf_counter() - start)
+    run = statistics.median(runs)
     steps = int(resp.num_steps)
     return resp, {
         "duration_s": duration, "max_steps": max_steps, "first_call_s": first, "compile_s": first - run,

@@ -13,10 +13,12 @@ JSON fields (``--json OUT``; a Markdown table goes to OUT with ``.md``):
 * ``results`` {section: {…, "load_average": [1, 5, 15 min]}} with sections
   ``single`` (compile_s, run_s: one design's ζ modes 1–5 at points #1–#3),
   ``sweep`` (configurations, predictions, compile_s, run_s: the Table-4 sweep),
-  ``gradient`` (forward_s, gradient_s, ratio: reverse-mode ∂/∂(d, Θ, closure) of Σ log ζ),
+  ``gradient`` (forward_s, gradient_s, medians of 7 alternated calls, ratio: reverse-mode
+  ∂/∂(d, Θ, closure) of Σ log ζ),
   ``memory`` (peak temporary bytes of the sweep's gradient with and without
   ``jax.checkpoint`` per configuration, from XLA's ``memory_analysis``, and run times),
-  ``numpy`` (loop_s_per_design, vectorised_s_per_design, speed ratios, max differences),
+  ``numpy`` (per port: s_per_design, speed ratios, max differences; ``best_straightforward``,
+  the fastest of the loop/vectorised/condensed_loop ports, which the target uses),
   ``time_domain`` (steps_per_s, sim_s_per_wall_s, reference ratio, agreement) and
   ``scaling`` (rows of designs, chunk, run_s, s_per_design);
 * ``targets`` {name: {target, value, met}}.
@@ -99,8 +101,9 @@ def numpy_system(system):
 def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, vectorised=False, condensed=False):
     """``pdjax.linear.linear_frf`` as a straightforward NumPy port: the full (modes +
     spheres) matrices, ``numpy.linalg.solve`` line by line (``vectorised``: one batched
-    call over the lines), the same fixed point; ``condensed``: line by line on pdjax's
-    condensed (modes × modes) system instead. Accelerance (points, lines)."""
+    call over the lines), the same fixed point (slip-rate variance from the modal Gram
+    matrix, as pdjax); ``condensed``: on pdjax's condensed (modes × modes) system instead,
+    line by line (or batched with ``vectorised``). Accelerance (points, lines)."""
     n, j = s["omega"].size, s["sphere_mass"].size
     m, k, alpha, g = s["sphere_mass"], s["sphere_stiffness"], s["sphere_alpha"], float(s["gravity"])
     delta = (m * g / k) ** (2.0 / 3.0)
@@ -129,6 +132,11 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, vectorised=False,
     def solve(c):
         if condensed:  # c's modal block minus the spheres' contact damping (folded into `apparent`)
             c_modal = modal_c + (c - damping)[:n, :n]
+            if vectorised:
+                a = (modal_k[None] - w[:, None, None] ** 2 * np.eye(n) + np.einsum("kj,lj,mj->lkm", phi, apparent, phi)
+                     + 1j * w[:, None, None] * c_modal[None])
+                x = np.linalg.solve(a, np.broadcast_to(force[:n], (w.size, n))[..., None])[..., 0]
+                return np.concatenate([x, np.zeros((w.size, j))], axis=1)
             x = np.empty((w.size, n), complex)
             for i, wi in enumerate(w):
                 a = modal_k - wi**2 * np.eye(n) + (phi * apparent[i]) @ phi.T + 1j * wi * c_modal
@@ -144,8 +152,9 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, vectorised=False,
 
     shear = np.zeros_like(damping)
     for _ in range(iterations if psi.shape[1] else 0):
-        rate = (1j * w[:, None] * solve(damping + shear)) @ psi
-        sigma = s["layer_spacing"] * np.sqrt(psd * df * np.sum(np.abs(rate) ** 2, axis=0))
+        v = w[:, None] * solve(damping + shear)  # velocity per unit force, up to the factor i
+        gram = (v.real.T @ v.real + v.imag.T @ v.imag)  # Re Σ_l v̄_l v_lᵀ, as pdjax.linear
+        sigma = s["layer_spacing"] * np.sqrt(psd * df * np.maximum(np.einsum("kn,km,mn->n", psi, gram, psi), 0.0))
         coefficient = s["shear_weight"] * s["layer_spacing"] * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
         shear = (psi * coefficient) @ psi.T
     x = solve(damping + shear)
@@ -212,13 +221,19 @@ def _objective(problem):
     return f
 
 
-def bench_gradient(closure, problem):
+def bench_gradient(closure, problem, repeat=7):
+    """Median of ``repeat`` forward and gradient calls, alternated (so load changes hit both)."""
     f = _objective(problem)
     x = jnp.asarray(DESIGN)
     _, fwd = _compile(f, x, closure)
-    fwd_s, value = _timed(fwd, x, closure)
     compile_s, grad = _compile(jax.value_and_grad(f, argnums=(0, 1)), x, closure)
-    grad_s, (value2, (gx, gc)) = _timed(grad, x, closure)
+    fwd_times, grad_times = [], []
+    for _ in range(repeat):
+        t, value = _timed(fwd, x, closure, repeat=1)
+        fwd_times.append(t)
+        t, (value2, (gx, gc)) = _timed(grad, x, closure, repeat=1)
+        grad_times.append(t)
+    fwd_s, grad_s = statistics.median(fwd_times), statistics.median(grad_times)
     return {"objective": "sum over modes 1-5 of log zeta at point #1, d/d(diameter, packing, closure)",
             "forward_s": fwd_s, "gradient_compile_s": compile_s, "gradient_s": grad_s, "ratio": grad_s / fwd_s,
             "value": float(value), "d_diameter": float(gx[0]), "d_packing": float(gx[1]),
@@ -262,7 +277,7 @@ def bench_numpy(closure, problem, sweep, single, quick):
     arrays = {k: numpy_system(closure.system(problem.beam, ParticleBed(TUNGSTEN_CARBIDE, k[0] * 1e-3, k[1])))
               for k in keys}
     for label, vectorised, condensed in (("loop", False, False), ("vectorised", True, False),
-                                         ("condensed_loop", False, True)):
+                                         ("condensed_loop", False, True), ("condensed_vectorised", True, True)):
         start = time.perf_counter()
         ref = {k: numpy_predict(arrays[k], problem, vectorised, condensed) for k in keys}
         per = (time.perf_counter() - start) / len(keys)
@@ -271,9 +286,13 @@ def bench_numpy(closure, problem, sweep, single, quick):
         out[label] = {"s_per_design": per, "max_abs_diff_zeta": diff, "max_rel_diff_zeta": rel,
                       "ratio_vs_pdjax_single": per / single["run_s"],
                       "ratio_vs_pdjax_sweep": per / (sweep["run_s"] / sweep["configurations"])}
+    ports = ("loop", "vectorised", "condensed_loop")
+    out["best_straightforward"] = min(ports, key=lambda k: out[k]["s_per_design"])
     out["note"] = ("NumPy ports: 'loop' solves the full (modes+spheres) system line by line with numpy.linalg.solve "
                    "(the straightforward port); 'vectorised' makes one batched numpy.linalg.solve call per pass; "
-                   "'condensed_loop' loops over lines on pdjax's condensed (modes x modes) system. "
+                   "'condensed_loop' loops over lines on pdjax's condensed (modes x modes) system. The target ratio "
+                   "is against the fastest of these three ('best_straightforward'). 'condensed_vectorised' (pdjax's "
+                   "algorithm, one batched numpy.linalg.solve of the 8x8 systems per pass) is reported, not a target. "
                    "Both include the half-power fits, not the system assembly (done by pdjax beforehand, as "
                    "data); pdjax's times include its assembly.")
     out["load_average"] = load_average()
@@ -366,11 +385,11 @@ def run(quick=False, say=None):
 
 
 def targets(results):
-    loop = results["numpy"]["loop"]
+    best = results["numpy"][results["numpy"]["best_straightforward"]]
     t = {"sweep_after_compile_s": {"target": "< 60", "value": results["sweep"]["run_s"]},
          "gradient_over_forward": {"target": "<= 4", "value": results["gradient"]["ratio"]},
-         "numpy_loop_over_pdjax_single": {"target": ">= 20", "value": loop["ratio_vs_pdjax_single"]},
-         "numpy_loop_over_pdjax_sweep": {"target": ">= 20", "value": loop["ratio_vs_pdjax_sweep"]}}
+         "numpy_port_over_pdjax_single": {"target": ">= 20", "value": best["ratio_vs_pdjax_single"]},
+         "numpy_port_over_pdjax_sweep": {"target": ">= 20", "value": best["ratio_vs_pdjax_sweep"]}}
     td = results["time_domain"]
     if "ratio_reference_over_pdjax" in td:
         t["solve_ivp_over_pdjax_time_domain"] = {"target": ">= 20", "value": td["ratio_reference_over_pdjax"]}
@@ -400,7 +419,7 @@ def markdown(record):
     row(f"sweep gradient peak temp memory, plain / checkpoint ({m['configurations']} configs)",
         f"{m['plain']['temp_bytes'] / 2**20:.1f} / {m['checkpoint']['temp_bytes'] / 2**20:.1f} MiB "
         f"(run {m['plain']['run_s']:.2f} / {m['checkpoint']['run_s']:.2f} s)", "memory")
-    for label in ("loop", "vectorised", "condensed_loop"):
+    for label in ("loop", "vectorised", "condensed_loop", "condensed_vectorised"):
         v = n[label]
         row(f"NumPy {label}: s per design, ratio vs pdjax single / sweep",
             f"{v['s_per_design']:.3f} s, {v['ratio_vs_pdjax_single']:.1f}x / {v['ratio_vs_pdjax_sweep']:.1f}x "
