@@ -112,6 +112,16 @@ class Problem:
         lo, hi = self.bands
         return np.arange(0.5 * float(lo[0]), float(hi[-1]), self.resolution_hz)
 
+    # the interface ``run`` drives (``plate_design.PlateProblem`` has the same)
+    def evaluate(self, design, material):
+        return evaluate(design, self, material)
+
+    def starts(self, count, seed, scale=1.0):
+        return starts(self.holes, count, seed, scale)
+
+    def check_budget(self, material_name):
+        check_budget(self, material_name)
+
 
 def beam_problem(holes=3, hole_diameter=6e-3, mass_budget_fraction=0.15, diameter_range=(0.1e-3, 0.5e-3),
                  packing_min=0.5, min_fill_length=0.05, max_offset=None, num_modes=None, spheres_per_hole=None,
@@ -276,6 +286,9 @@ class Outputs(eqx.Module):
     calibrated linearised FRF; ``freqs`` (lines,) Hz and ``accelerance`` (points, lines)
     complex (m/s²)/N at the three measurement points; ``particle_mass`` kg,
     ``structure_mass`` kg (the empty drilled beam); ``physical`` the design in SI units.
+    The plate (``plate_design``) fills the same fields: ζ and f of elastic modes 1–8 at its
+    measurement point (NaN where unresolved; modes 6–8 without gradient), the accelerance
+    at its four points, the empty drilled plate's mass.
     """
 
     zeta: jax.Array
@@ -442,7 +455,7 @@ def make_optimiser(method, learning_rate):
 _STEPS = {}
 
 
-def make_step(problem: Problem, loss_fn, method, learning_rate, key=None):
+def make_step(problem, loss_fn, method, learning_rate, key=None):
     """A jitted ``step(design, state, material) -> (design, state, loss)``; a step whose loss
     or gradient is not finite leaves the design unchanged (its loss is reported as NaN).
     With a hashable ``key`` the compiled step is reused by later calls with the same key."""
@@ -451,7 +464,7 @@ def make_step(problem: Problem, loss_fn, method, learning_rate, key=None):
     optimiser = make_optimiser(method, learning_rate)
 
     def loss(design, material):
-        return loss_fn(evaluate(design, problem, material))
+        return loss_fn(problem.evaluate(design, material))
 
     @eqx.filter_jit
     def step(design, state, material):
@@ -512,11 +525,13 @@ def starts(holes, count, seed, scale=1.0):
     return [Design.zeros(holes)] + [Design.random(holes, [seed, k], scale) for k in range(1, count)]
 
 
-def run(problem: Problem, objective, materials=("tungsten_carbide",), method="adam", steps=30, num_starts=2,
+def run(problem, objective, materials=("tungsten_carbide",), method="adam", steps=30, num_starts=2,
         seed=0, learning_rate=0.1, start_scale=1.0, checkpoint=None, checkpoint_every=5, resume=False,
         config=None, progress=print, stop_after=None):
     """Optimise ``objective`` = ``(value_fn, sense)`` over every material in ``materials``, from
     ``num_starts`` starts each, ``steps`` iterations of ``method`` ("adam" or "lbfgs").
+    ``problem`` is a beam ``Problem`` or a ``plate_design.PlateProblem`` (anything with
+    ``evaluate(design, material)``, ``starts(count, seed, scale)``, ``check_budget(name)``).
 
     With ``checkpoint`` (a ``.npz`` path) the whole study state is written atomically every
     ``checkpoint_every`` steps and at the end of each run; ``resume=True`` continues from it
@@ -529,9 +544,9 @@ def run(problem: Problem, objective, materials=("tungsten_carbide",), method="ad
     loss_fn = loss_from(value_fn, sense)
     optimiser, step, final_loss = make_step(problem, loss_fn, method, learning_rate, key=objective)
     for name in materials:
-        check_budget(problem, name)
+        problem.check_budget(name)
     plan = [(name, k) for name in materials for k in range(num_starts)]
-    inits = starts(problem.holes, num_starts, seed, start_scale)
+    inits = problem.starts(num_starts, seed, start_scale)
     chash = io.config_hash(config or {})
     done, current = [], None  # finished runs; (index, design, state, history) of the one in progress
     if resume and checkpoint and os.path.exists(checkpoint):

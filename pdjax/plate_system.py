@@ -128,16 +128,20 @@ def _overlap(lo1, hi1, lo2, hi2):
     return jnp.maximum(jnp.minimum(hi1, hi2) - jnp.maximum(lo1, lo2), 0.0)
 
 
-def crossing_volume(hole_x: Hole, hole_y: Hole, plate: Plate, packing, order=16):
+def crossing_volume(hole_x: Hole, hole_y: Hole, plate: Plate, packing, order=16, packing_y=None):
     """Volume shared by the particle beds of an x-hole and a y-hole crossing at the same depth, m³.
 
     With z the height from the common axis and r(z) = √(R² − z²), both beds fill
-    −R ≤ z ≤ H − R (H the fill height at ``packing``); at height z the x-hole's cross
-    section covers |x − x_c| ≤ r(z) of its fill extent and the y-hole's |y − y_c| ≤ r(z),
-    so V = ∫ L_x(z) L_y(z) dz by Gauss–Legendre (exact, a polynomial, when the crossing lies
-    inside both extents or is cut at its centre: 16R³/3 at full packing).
+    −R ≤ z ≤ H − R (H the fill height at ``packing``; with a different ``packing_y`` in the
+    y-hole, the overlap reaches the lower of the two fill heights, that of min(Θ_x, Θ_y));
+    at height z the x-hole's cross section covers |x − x_c| ≤ r(z) of its fill extent and
+    the y-hole's |y − y_c| ≤ r(z), so V = ∫ L_x(z) L_y(z) dz by Gauss–Legendre (exact, a
+    polynomial, when the crossing lies inside both extents or is cut at its centre: 16R³/3
+    at full packing). Differentiable in the fill extents and packings.
     """
     radius = jnp.minimum(hole_x.radius, hole_y.radius)
+    if packing_y is not None:
+        packing = jnp.minimum(packing, packing_y)
     height = fill_height(packing, radius)
     xi, wi = np.polynomial.legendre.leggauss(order)
     half = 0.5 * height
@@ -161,20 +165,37 @@ def _check_depths(holes_x, holes_y):
                     "plate_system needs crossing holes at the same depth or at least a diameter apart")
 
 
-def bed_volumes(bed: ParticleBed, holes_x, holes_y, plate: Plate):
+def bed_volumes(bed, holes_x, holes_y, plate: Plate):
     """Particle volume carried by each filled hole (x-holes first), m³: Θ π R² × fill
-    length, less half of the bed volume it shares with each crossing hole."""
-    own = [bed.packing * math.pi * h.radius**2 * h.fill_length for h in holes_x + holes_y]
+    length, less half of the bed volume it shares with each crossing hole.
+
+    ``bed`` is one ``ParticleBed`` for every hole or a tuple of them, one per hole (x-holes
+    first: per-hole packing ratios, as in ``pdjax.plate_design``). Differentiable in the
+    fill extents and packings."""
+    beds = _per_hole(bed, holes_x + holes_y)
+    nx = len(holes_x)
+    own = [b.packing * math.pi * h.radius**2 * h.fill_length for b, h in zip(beds, holes_x + holes_y)]
     shared_x = [0.0] * len(holes_x)
     shared_y = [0.0] * len(holes_y)
     for i, hx in enumerate(holes_x):
         for j, hy in enumerate(holes_y):
             # same depth, or (``_check_depths``) a diameter or more apart: no overlap
             apart = jnp.abs(hx.offset - hy.offset) >= hx.radius + hy.radius
-            v = jnp.where(apart, 0.0, crossing_volume(hx, hy, plate, bed.packing))
+            v = jnp.where(apart, 0.0, crossing_volume(hx, hy, plate, beds[i].packing,
+                                                      packing_y=beds[nx + j].packing))
             shared_x[i] = shared_x[i] + 0.5 * v
             shared_y[j] = shared_y[j] + 0.5 * v
     return jnp.stack([o - s for o, s in zip(own, shared_x + shared_y)])
+
+
+def _per_hole(bed, holes):
+    """One bed per hole: ``bed`` itself if it is a tuple (checked against the hole count),
+    else ``bed`` repeated."""
+    if isinstance(bed, tuple):
+        if len(bed) != len(holes):
+            raise PdjaxInputError(f"{len(bed)} beds given for {len(holes)} holes (one per hole, x-holes first)")
+        return bed
+    return (bed,) * len(holes)
 
 
 def plate_system(plate: Plate, bed: ParticleBed | None = None, arrangement="full", num_modes: int = 12,
@@ -293,27 +314,60 @@ def _assemble(plate, bed, holes_x, holes_y, num_modes, zeta, excitation_xy, meas
         return ModalSystem(omega, zeta, phi_force, phi_measure, empty, empty, z, z, sphere_mass=z, sphere_gap=z,
                            sphere_stiffness=z, sphere_alpha=z, **common), next_hz
     volumes = bed_volumes(bed, holes_x, holes_y, plate)
-    psi, weight, spacing, phi_sph, sph = [], [], [], [], []
-    s = layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
-    for (hole, along_x), volume, count in zip(holes, volumes, counts):
+    if len(set(counts)) != 1:  # every filled hole of an arrangement has the same share
+        raise PdjaxInputError(f"sphere counts {counts} differ between holes")
+    parts = particle_terms(plate, coefficients, (bed,) * len(holes), tuple(h for h, _ in holes),
+                           tuple(a for _, a in holes), volumes, counts[0], restitution, contact_modulus,
+                           pressure_scale, shear_nodes, contact_smoothing, gravity)
+    return ModalSystem(omega, zeta, phi_force, phi_measure, **parts, **common), next_hz
+
+
+def particle_terms(plate, coefficients, beds, holes, along_x, volumes, count, restitution, contact_modulus,
+                   pressure_scale, shear_nodes, contact_smoothing, gravity):
+    """The particles' arrays of a plate ``ModalSystem`` (traceable in every array argument).
+
+    **Arguments:** ``coefficients`` (N², modes) Ritz coefficients of the modes; ``beds``
+    and ``holes`` tuples, one ``ParticleBed`` and one ``Hole`` per filled hole;
+    ``along_x`` one bool per hole (its axis along x, else y); ``volumes`` (holes,) particle
+    volume each hole's spheres carry (m³, ``bed_volumes``); ``count`` equivalent spheres per
+    hole (static int, the same in every hole); the closure and model settings as
+    ``plate_system``. The holes are mapped over (``vmap``: one compiled hole, not one per
+    hole). **Returns** a dict of ``ModalSystem`` fields: ``phi_spheres``, ``psi_shear``,
+    ``shear_weight``, ``layer_spacing``, ``sphere_mass``, ``sphere_gap``,
+    ``sphere_stiffness``, ``sphere_alpha`` (spheres and shear nodes hole by hole).
+    """
+
+    def stack(items):
+        return jax.tree.map(lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *items)
+
+    def on_axis(hole, s, ax):
+        across_x = 0.5 * plate.length + hole.lateral  # a y-hole's x
+        across_y = 0.5 * plate.width + hole.lateral  # an x-hole's y
+        return jnp.where(ax, s, across_x), jnp.where(ax, across_y, s)
+
+    def one(bed, hole, ax, volume):
+        s = layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
         nodes, w = fill_quadrature(hole, shear_nodes)
-        wx, wy = evaluate_slopes(plate, coefficients, *_on_axis(plate, hole, nodes, along_x))
-        psi.append(relative_slope(wx if along_x else wy, w))
+        wx, wy = evaluate_slopes(plate, coefficients, *on_axis(hole, nodes, ax))
+        psi = relative_slope(jnp.where(ax, wx, wy), w)
         t = pressure_scale * shear_force_per_length(bed, hole, gravity)
-        weight.append(w * s * t)
-        spacing.append(jnp.full_like(w, s))
         sp = equivalent_spheres(bed, hole, plate.material, count, restitution, contact_modulus, contact_smoothing)
-        sp = eqx.tree_at(lambda e: e.mass, sp, bed.bulk_density * volume / count)
-        phi_sph.append(shapes(*_on_axis(plate, hole, sp.positions, along_x)))
-        sph.append(sp)
+        phi = evaluate(plate, coefficients, *on_axis(hole, sp.positions, ax))[0]
+        return (psi, w * s * t, jnp.full_like(w, s), phi, bed.bulk_density * volume / count, sp.gap, sp.stiffness,
+                sp.restitution)
 
-    def rep(attr):
-        return jnp.concatenate([jnp.full(sp.positions.shape, getattr(sp, attr)) for sp in sph])
+    psi, weight, spacing, phi, mass, gap, stiffness, restitution = jax.vmap(one)(
+        stack(beds), stack(holes), jnp.asarray(along_x), jnp.asarray(volumes))
 
-    return ModalSystem(omega, zeta, phi_force, phi_measure, jnp.concatenate(phi_sph, axis=1),
-                       jnp.concatenate(psi, axis=1), jnp.concatenate(weight), jnp.concatenate(spacing),
-                       sphere_mass=rep("mass"), sphere_gap=rep("gap"), sphere_stiffness=rep("stiffness"),
-                       sphere_alpha=jax.vmap(damping_coefficient)(rep("restitution")), **common), next_hz
+    def by_hole(a):  # (holes, modes, k) -> (modes, holes * k), hole by hole
+        return jnp.moveaxis(a, 0, 1).reshape(a.shape[1], -1)
+
+    def rep(a):
+        return jnp.repeat(a, count)
+
+    return {"phi_spheres": by_hole(phi), "psi_shear": by_hole(psi), "shear_weight": weight.reshape(-1),
+            "layer_spacing": spacing.reshape(-1), "sphere_mass": rep(mass), "sphere_gap": rep(gap),
+            "sphere_stiffness": rep(stiffness), "sphere_alpha": jax.vmap(damping_coefficient)(rep(restitution))}
 
 
 def particle_mass(sys: ModalSystem):
