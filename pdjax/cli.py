@@ -455,9 +455,10 @@ def build_parser():
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_segment)
 
-    p = sub.add_parser("optimise", help="gradient-based design of the beam's particle dampers (default study)")
+    p = sub.add_parser("optimise", help="gradient-based design of the beam's (default) or plate's particle dampers")
     p.add_argument("--config", metavar="FILE.toml", default=None,
-                   help="study configuration (keys and defaults: optimise/beam.toml)")
+                   help="study configuration (keys and defaults: optimise/beam.toml; structure = \"plate\": "
+                        "optimise/plate.toml)")
     p.add_argument("--out", default="out/optimise", help="output folder (default out/optimise)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     p.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -199,6 +199,9 @@ def plate_problem(basis_size=12, num_modes=12, spheres_per_hole=5, shear_nodes=2
     if not 0.0 <= min_fill_length < length:
         raise PdjaxInputError(f"min_fill_length = {min_fill_length:g} m is outside the allowed range "
                               f"[0, {length:g}) m")
+    if not REPORTED_MODES <= int(num_modes) <= basis_size**2 - RIGID_BODY_MODES - 1:
+        raise PdjaxInputError(f"num_modes = {num_modes} is outside the allowed range [{REPORTED_MODES}, "
+                              f"{basis_size**2 - RIGID_BODY_MODES - 1}] (eight modes are reported)")
     if not 1 <= int(spheres_per_hole) <= 50:
         raise PdjaxInputError(f"spheres_per_hole = {spheres_per_hole} is outside the allowed range [1, 50]")
     closure = tuple(float(v) for v in closure_defaults(None, None, None))
@@ -346,11 +349,12 @@ def to_physical(d: PlateDesign, problem: PlateProblem, material: Material) -> Pl
 
 
 def _holes(physical: PlatePhysical, problem: PlateProblem):
-    """``Hole``s on the floored extents for the sphere and shear terms (see module docs)."""
+    """One ``Hole`` with (8,) leaves on the floored extents, for the sphere and shear terms
+    (module docs)."""
     ell = jnp.sqrt((physical.fill_end - physical.fill_start) ** 2 + EXTENT_FLOOR**2)
-    holes = [Hole(problem.hole_diameter, problem.length + EXTENT_FLOOR, physical.fill_start[i],
-                  physical.fill_start[i] + ell[i], 0.0, problem.laterals[i]) for i in range(problem.holes)]
-    return holes
+    n = problem.holes
+    return Hole(jnp.full(n, problem.hole_diameter), jnp.full(n, problem.length + EXTENT_FLOOR), physical.fill_start,
+                physical.fill_start + ell, jnp.zeros(n), jnp.asarray(problem.laterals))
 
 
 def system(physical: PlatePhysical, problem: PlateProblem, material: Material) -> ModalSystem:
@@ -359,12 +363,11 @@ def system(physical: PlatePhysical, problem: PlateProblem, material: Material) -
     on the floored extents (module docs)."""
     m = problem.modes
     holes = _holes(physical, problem)
-    beds = tuple(ParticleBed(material, physical.diameter, physical.packing[i]) for i in range(problem.holes))
-    ell = jnp.stack([h.fill_length for h in holes])
-    volumes = hole_volumes(physical.packing, physical.fill_start, physical.fill_start + ell, problem)
+    bed = ParticleBed(material, physical.diameter, jnp.max(physical.packing))  # Θ per hole: particle_terms
+    volumes = hole_volumes(physical.packing, holes.fill_start, holes.fill_end, problem)
     along = (True,) * problem.holes_per_direction + (False,) * problem.holes_per_direction
     restitution, contact_modulus, pressure_scale = (jnp.asarray(v) for v in problem.closure)
-    parts = particle_terms(m.plate, jnp.asarray(m.coefficients), beds, holes, along, volumes,
+    parts = particle_terms(m.plate, jnp.asarray(m.coefficients), bed, physical.packing, holes, along, volumes,
                            problem.spheres_per_hole, restitution, contact_modulus, pressure_scale,
                            problem.shear_nodes, jnp.asarray(CONTACT_SMOOTHING), jnp.asarray(GRAVITY))
     return ModalSystem(jnp.asarray(m.omega), jnp.asarray(m.zeta), jnp.asarray(m.phi_force),

@@ -316,18 +316,19 @@ def _assemble(plate, bed, holes_x, holes_y, num_modes, zeta, excitation_xy, meas
     volumes = bed_volumes(bed, holes_x, holes_y, plate)
     if len(set(counts)) != 1:  # every filled hole of an arrangement has the same share
         raise PdjaxInputError(f"sphere counts {counts} differ between holes")
-    parts = particle_terms(plate, coefficients, (bed,) * len(holes), tuple(h for h, _ in holes),
+    parts = particle_terms(plate, coefficients, bed, jnp.full(len(holes), bed.packing), tuple(h for h, _ in holes),
                            tuple(a for _, a in holes), volumes, counts[0], restitution, contact_modulus,
                            pressure_scale, shear_nodes, contact_smoothing, gravity)
     return ModalSystem(omega, zeta, phi_force, phi_measure, **parts, **common), next_hz
 
 
-def particle_terms(plate, coefficients, beds, holes, along_x, volumes, count, restitution, contact_modulus,
+def particle_terms(plate, coefficients, bed, packing, holes, along_x, volumes, count, restitution, contact_modulus,
                    pressure_scale, shear_nodes, contact_smoothing, gravity):
     """The particles' arrays of a plate ``ModalSystem`` (traceable in every array argument).
 
-    **Arguments:** ``coefficients`` (N², modes) Ritz coefficients of the modes; ``beds``
-    and ``holes`` tuples, one ``ParticleBed`` and one ``Hole`` per filled hole;
+    **Arguments:** ``coefficients`` (N², modes) Ritz coefficients of the modes; ``bed`` the
+    powder (one ``ParticleBed``), ``packing`` (holes,) its packing ratio Θ in each hole;
+    ``holes`` a tuple of ``Hole``, one per filled hole, or one ``Hole`` with (holes,) leaves;
     ``along_x`` one bool per hole (its axis along x, else y); ``volumes`` (holes,) particle
     volume each hole's spheres carry (m³, ``bed_volumes``); ``count`` equivalent spheres per
     hole (static int, the same in every hole); the closure and model settings as
@@ -345,19 +346,21 @@ def particle_terms(plate, coefficients, beds, holes, along_x, volumes, count, re
         across_y = 0.5 * plate.width + hole.lateral  # an x-hole's y
         return jnp.where(ax, s, across_x), jnp.where(ax, across_y, s)
 
-    def one(bed, hole, ax, volume):
-        s = layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
+    def one(theta, hole, ax, volume):
+        bed_ = eqx.tree_at(lambda b: b.packing, bed, theta)
+        s = layer_spacing(bed_.filling_ratio, 0.5 * bed_.diameter)
         nodes, w = fill_quadrature(hole, shear_nodes)
         wx, wy = evaluate_slopes(plate, coefficients, *on_axis(hole, nodes, ax))
         psi = relative_slope(jnp.where(ax, wx, wy), w)
-        t = pressure_scale * shear_force_per_length(bed, hole, gravity)
-        sp = equivalent_spheres(bed, hole, plate.material, count, restitution, contact_modulus, contact_smoothing)
+        t = pressure_scale * shear_force_per_length(bed_, hole, gravity)
+        sp = equivalent_spheres(bed_, hole, plate.material, count, restitution, contact_modulus, contact_smoothing)
         phi = evaluate(plate, coefficients, *on_axis(hole, sp.positions, ax))[0]
-        return (psi, w * s * t, jnp.full_like(w, s), phi, bed.bulk_density * volume / count, sp.gap, sp.stiffness,
+        return (psi, w * s * t, jnp.full_like(w, s), phi, bed_.bulk_density * volume / count, sp.gap, sp.stiffness,
                 sp.restitution)
 
+    holes = holes if isinstance(holes, Hole) else stack(holes)
     psi, weight, spacing, phi, mass, gap, stiffness, restitution = jax.vmap(one)(
-        stack(beds), stack(holes), jnp.asarray(along_x), jnp.asarray(volumes))
+        jnp.asarray(packing, jnp.float64), holes, jnp.asarray(along_x), jnp.asarray(volumes))
 
     def by_hole(a):  # (holes, modes, k) -> (modes, holes * k), hole by hole
         return jnp.moveaxis(a, 0, 1).reshape(a.shape[1], -1)

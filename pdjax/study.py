@@ -63,6 +63,10 @@ def load_config(path=None, overrides=None):
         table = io.read_toml(path)
     table.update(overrides or {})
     config = {k: v[0] for k, v in DEFAULTS.items()}
+    if table.get("structure", "beam") != "beam":
+        raise ValueError(f"{where}: key 'structure' = {table['structure']!r} is not one of ['beam', 'plate'] "
+                         "(the plate study: pdjax.plate_study)")
+    table.pop("structure", None)  # "beam": the default, not part of the beam's configuration (hash unchanged)
     for key, value in table.items():
         if key not in DEFAULTS:
             raise ValueError(f"{where}: unknown key {key!r} (allowed: {', '.join(sorted(DEFAULTS))})")
@@ -152,13 +156,25 @@ def _time_domain(problem, physical, material, value_fn):
     return np.asarray(est.zeta), np.asarray(est.frequency_hz), float(value_fn(out))
 
 
+def structure_of(config_path=None, overrides=None):
+    """The ``structure`` key of a study configuration ("beam" when absent)."""
+    table = io.read_toml(config_path) if config_path is not None else {}
+    table.update(overrides or {})
+    return table.get("structure", "beam")
+
+
 def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=print, stop_after=None):
     """Run the configured study and write its outputs to ``out_dir``. **Returns** the result dict
-    (``None`` when ``stop_after`` interrupted it)."""
+    (``None`` when ``stop_after`` interrupted it). A configuration with ``structure = "plate"``
+    runs the plate study (``pdjax.plate_study``)."""
     import equinox as eqx
 
     from pdjax import design
 
+    if structure_of(config_path, overrides) == "plate":
+        from pdjax import plate_study
+
+        return plate_study.run_study(out_dir, config_path, resume, overrides, progress, stop_after)
     clock = time.time()
     config = load_config(config_path, overrides)
     problem = make_problem(config)
@@ -355,7 +371,11 @@ def _plots(out_dir, record, problem):
 
 
 def describe(record):
-    """A few lines summarising a result record."""
+    """A few lines summarising a result record (beam or plate)."""
+    if record.get("structure") == "plate":
+        from pdjax.plate_study import describe as plate_describe
+
+        return plate_describe(record)
     b, pb = record["optimum"], record["paper_best"]
     lines = [f"optimum ({b['material']}): {record['objective']['name']} = {b['objective']:.5g} (linear)"
              + (f", {b['objective_time_domain']:.5g} (time domain)" if "objective_time_domain" in b else ""),

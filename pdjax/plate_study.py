@@ -1,0 +1,346 @@
+"""The plate design study behind ``pdjax optimise --config optimise/plate.toml`` (``structure = "plate"``).
+
+Designs the paper's plate (``plate_design``): particle diameter, material (enumerated),
+packing ratio Θ and fill extent per hole for the eight holes, under a particle-mass budget
+(default: the mass of the paper's arrangement 2, 401.6 g). The paper's two arrangements
+(WC 0.5 mm, Θ = 1; arrangement 1 "full", 667.8 g; arrangement 2 "partial", 401.6 g) are
+evaluated on the same route and objective. Outputs in ``--out``: ``result.json``,
+``result.csv`` (design, objective, every constraint with its margin, ζ per mode, the
+paper's arrangements), ``convergence.png``, ``design.png`` (the plate with the optimised
+per-hole fill extents beside arrangement 2), ``checkpoint.npz`` (``--resume``).
+"""
+
+import csv
+import io as _io
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+from pdjax import io
+from pdjax.study import _range
+
+#: Every configuration key: (default, type, lo, hi, unit).
+DEFAULTS = {
+    "structure": ("plate", str, None, None, ""),
+    "materials": (["tungsten_carbide", "stainless_steel", "aluminium"], list, None, None, ""),
+    "mass_budget_g": (-1.0, float, -1.0, 5000.0, "g"),  # -1: the paper's arrangement 2 (401.6 g)
+    "diameter_mm_min": (0.1, float, 0.05, 1.0, "mm"),
+    "diameter_mm_max": (0.5, float, 0.05, 1.0, "mm"),
+    "packing_min": (0.5, float, 0.05, 1.0, ""),
+    "min_fill_length_mm": (0.0, float, 0.0, 299.0, "mm"),
+    "objective": ("rms_accelerance", str, None, None, ""),
+    "modes": ([2, 3, 4], list, 1, 5, ""),
+    "tau": (0.05, float, 1e-4, 1.0, ""),
+    "band_hz": ([], list, 0.0, 6400.0, "Hz"),  # []: modes 2-8 (from mode 2's band to the lines' top)
+    "point": (2, int, 1, 4, ""),
+    "method": ("adam", str, None, None, ""),
+    "steps": (80, int, 1, 10000, ""),
+    "starts": (2, int, 1, 100, ""),
+    "seed": (0, int, 0, 2**31 - 1, ""),
+    "learning_rate": (0.3, float, 1e-6, 10.0, ""),
+    "start_scale": (1.0, float, 0.0, 10.0, ""),
+    "checkpoint_every": (5, int, 1, 10000, ""),
+    "basis_size": (12, int, 6, 14, ""),
+    "num_modes": (12, int, 8, 40, ""),
+    "spheres_per_hole": (5, int, 1, 20, ""),
+    "shear_nodes": (24, int, 2, 64, ""),
+    "resolution_hz": (1.0, float, 0.25, 5.0, "Hz"),
+}
+CHOICES = {"objective": ("min_damping", "damping_per_mass", "peak_accelerance", "rms_accelerance"),
+           "method": ("adam", "lbfgs"), "structure": ("plate",)}
+ARRANGEMENT_NAMES = {"full": "arrangement 1 (full)", "partial": "arrangement 2 (partial)"}
+
+
+def load_config(path=None, overrides=None):
+    """``DEFAULTS`` updated by the TOML at ``path`` and ``overrides``, every value checked.
+    **Raises** ``ValueError``: one line naming the file, the key, the value, the range, the unit."""
+    from pdjax.material import PARTICLE_MATERIALS
+
+    where = f"config {path}" if path else "config"
+    table = io.read_toml(path) if path is not None else {}
+    table.update(overrides or {})
+    config = {k: v[0] for k, v in DEFAULTS.items()}
+    for key, value in table.items():
+        if key not in DEFAULTS:
+            raise ValueError(f"{where}: unknown key {key!r} (allowed: {', '.join(sorted(DEFAULTS))})")
+        _, kind, lo, hi, unit = DEFAULTS[key]
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+            raise ValueError(f"{where}: key {key!r} must be {kind.__name__}, got {value!r}")
+        if kind in (int, float) and not (lo <= value <= hi):
+            raise ValueError(f"{where}: key {key!r} = {value!r} is outside the allowed range {_range(lo, hi, unit)}")
+        if key in CHOICES and value not in CHOICES[key]:
+            raise ValueError(f"{where}: key {key!r} = {value!r} is not one of {list(CHOICES[key])}")
+        if key == "materials" and (not value or any(m not in PARTICLE_MATERIALS for m in value)):
+            raise ValueError(f"{where}: key 'materials' = {value!r} must be a non-empty list of "
+                             f"{sorted(PARTICLE_MATERIALS)}")
+        if key == "modes":
+            bad = [x for x in value if isinstance(x, bool) or not isinstance(x, int) or not lo <= x <= hi]
+            if bad or not value:
+                raise ValueError(f"{where}: key 'modes' = {value!r} must be a non-empty list of mode numbers in "
+                                 f"{_range(lo, hi, unit)} (the plate's modes 6-8 merge into one hump: no "
+                                 "traced damping ratio)")
+        if key == "band_hz" and value:
+            bad = [x for x in value if isinstance(x, bool) or not isinstance(x, int | float) or not lo <= x <= hi]
+            if bad or len(value) != 2 or value[0] >= value[1]:
+                raise ValueError(f"{where}: key 'band_hz' = {value!r} must be [] or [lo, hi] with lo < hi in "
+                                 f"{_range(lo, hi, unit)}")
+        config[key] = value
+    budget = config["mass_budget_g"]
+    if budget != -1.0 and budget <= 0.0:
+        raise ValueError(f"{where}: key 'mass_budget_g' = {budget!r} is outside the allowed range (0, 5000] g "
+                         "(or -1: the paper's arrangement 2)")
+    if config["diameter_mm_min"] >= config["diameter_mm_max"]:
+        raise ValueError(f"{where}: key 'diameter_mm_min' = {config['diameter_mm_min']!r} must be below "
+                         f"'diameter_mm_max' = {config['diameter_mm_max']!r}")
+    return config
+
+
+def make_problem(config):
+    from pdjax.plate_design import plate_problem
+
+    budget = None if config["mass_budget_g"] == -1.0 else config["mass_budget_g"] * 1e-3
+    return plate_problem(basis_size=config["basis_size"], num_modes=config["num_modes"],
+                         spheres_per_hole=config["spheres_per_hole"], shear_nodes=config["shear_nodes"],
+                         resolution_hz=config["resolution_hz"], measurement=config["point"] - 1,
+                         diameter_range=(config["diameter_mm_min"] * 1e-3, config["diameter_mm_max"] * 1e-3),
+                         packing_min=config["packing_min"], min_fill_length=config["min_fill_length_mm"] * 1e-3,
+                         mass_budget=budget)
+
+
+def objective_band(config, problem):
+    """The accelerance objectives' band, Hz: ``band_hz``, or modes 2–8 (mode 2's band's lower
+    edge to the lines' top, past the empty plate's mode 8)."""
+    if config["band_hz"]:
+        return tuple(float(x) for x in config["band_hz"])
+    return float(problem.bands[0][1]), float(problem.freqs[-1])
+
+
+def make_objective(config, problem):
+    from pdjax import design
+
+    name = config["objective"]
+    point = config["point"] - 1
+    if name in ("min_damping", "damping_per_mass"):
+        return design.OBJECTIVES[name](modes=tuple(config["modes"]), tau=config["tau"])
+    band = objective_band(config, problem)
+    if name == "peak_accelerance":
+        return design.peak_accelerance(band=band, point=point)
+    return design.rms_accelerance(band=band, point=point)
+
+
+def _finite(values):
+    return [float(v) if math.isfinite(float(v)) else None for v in values]
+
+
+def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=print, stop_after=None):
+    """Run the configured plate study and write its outputs to ``out_dir``. **Returns** the
+    result dict (``None`` when ``stop_after`` interrupted it)."""
+    import equinox as eqx
+
+    from pdjax import design
+    from pdjax import plate_design as pd
+
+    clock = time.time()
+    config = load_config(config_path, overrides)
+    progress("plate problem: modes of the empty drilled plate, bands from the full arrangement ...")
+    problem = make_problem(config)
+    objective = make_objective(config, problem)
+    value_fn, sense = objective
+    sign = -1.0 if sense == "max" else 1.0
+    evaluate = eqx.filter_jit(lambda p, m, _problem=problem: pd.evaluate_physical(p, _problem, m))
+
+    def summary(physical, name):
+        material = design.as_material(name)
+        out = evaluate(physical, material)
+        f8, z8 = pd.report_damping(physical, problem, material, out.accelerance)
+        return {"material": name, "physical": physical.as_dict(), "objective": float(value_fn(out)),
+                "particle_mass_kg": float(out.particle_mass),
+                "mass_fraction": float(out.particle_mass) / problem.structure_mass,
+                "zeta": _finite(z8), "frequency_hz": [float(x) for x in f8],
+                "zeta_traced_modes_1_5": _finite(out.zeta),
+                "constraints": pd.constraints(physical, problem, material)}
+
+    paper = {}
+    for arrangement in ("full", "partial"):
+        s = summary(pd.paper_physical(problem, arrangement), "tungsten_carbide")
+        s.update(arrangement=arrangement, name=ARRANGEMENT_NAMES[arrangement], diameter_mm=pd.PAPER_DIAMETER * 1e3,
+                 packing=pd.PAPER_PACKING, within_budget=s["particle_mass_kg"] <= problem.mass_budget)
+        paper[arrangement] = s
+        progress(f"paper's {s['name']}: objective {s['objective']:.6g}, mass {s['particle_mass_kg'] * 1e3:.1f} g")
+    progress(f"mass budget {problem.mass_budget * 1e3:.2f} g")
+    os.makedirs(out_dir, exist_ok=True)
+    checkpoint = os.path.join(out_dir, "checkpoint.npz")
+    if not resume and os.path.exists(checkpoint):
+        os.remove(checkpoint)
+    result = design.run(problem, objective, materials=tuple(config["materials"]), method=config["method"],
+                        steps=config["steps"], num_starts=config["starts"], seed=config["seed"],
+                        learning_rate=config["learning_rate"], start_scale=config["start_scale"],
+                        checkpoint=checkpoint, checkpoint_every=config["checkpoint_every"], resume=resume,
+                        config=config, progress=progress, stop_after=stop_after)
+    if result is None:
+        return None
+    t_opt = time.time() - clock
+    runs = []
+    for r in result["runs"]:
+        physical = pd.to_physical(r["design"], problem, design.as_material(r["material"]))
+        runs.append({**summary(physical, r["material"]), "start": r["start"], "history": r["history"]})
+    best = min(runs, key=lambda s: sign * s["objective"] if math.isfinite(s["objective"]) else math.inf)
+    progress(f"optimum: {best['material']}, objective {best['objective']:.6g}, "
+             f"mass {best['particle_mass_kg'] * 1e3:.2f} g")
+    improvement = {k: (best["objective"] / p["objective"]) ** (-sign) for k, p in paper.items()}
+    band = objective_band(config, problem) if "accelerance" in config["objective"] else None
+    record = {
+        **io.provenance(config),
+        "structure": "plate",
+        "objective": {"name": config["objective"], "sense": sense, "modes": config["modes"], "tau": config["tau"],
+                      "band_hz": list(band) if band else None, "point": config["point"]},
+        "route": "calibrated linearised model on the traceable plate system (pdjax.plate_design)",
+        "problem": {"mass_budget_kg": problem.mass_budget, "structure_mass_kg": problem.structure_mass,
+                    "diameter_range_m": list(problem.diameter_range), "packing_min": problem.packing_min,
+                    "min_fill_length_m": problem.min_fill_length, "hole_diameter_m": problem.hole_diameter,
+                    "hole_length_m": problem.length, "laterals_m": list(problem.laterals),
+                    "bands_hz": [list(problem.bands[0]), list(problem.bands[1])],
+                    "lines_hz": [float(problem.freqs[0]), float(problem.freqs[-1]), problem.resolution_hz],
+                    "spheres_per_hole": problem.spheres_per_hole, "num_modes": problem.num_modes,
+                    "basis_size": problem.basis_size},
+        "optimum": best,
+        "all_constraints_satisfied": all(c["satisfied"] for c in best["constraints"]),
+        "paper_arrangements": paper,
+        "improvement_factor": improvement,
+        "runs": [{k: v for k, v in r.items() if k != "constraints"} for r in runs],
+        "seconds": {"optimisation": t_opt, "total": time.time() - clock},
+    }
+    io.write_json(os.path.join(out_dir, "result.json"), record)
+    _write_csv(os.path.join(out_dir, "result.csv"), record)
+    _plots(out_dir, record, problem)
+    record["seconds"]["total"] = time.time() - clock
+    io.write_json(os.path.join(out_dir, "result.json"), record)
+    progress(f"wrote result.json, result.csv, convergence.png, design.png to {out_dir} "
+             f"({record['seconds']['total']:.0f} s)")
+    return record
+
+
+def _write_csv(path, record):
+    buf = _io.StringIO()
+    buf.write("# " + json.dumps(io.provenance(record["config"]), sort_keys=True) + "\n")
+    w = csv.writer(buf)
+    w.writerow(["section", "name", "value", "bound", "margin", "unit", "satisfied"])
+    best, budget = record["optimum"], record["problem"]["mass_budget_kg"]
+    name = record["objective"]["name"]
+    w.writerow(["design", "material", best["material"], "", "", "", ""])
+    labels = [f"x{i}" for i in range(4)] + [f"y{i}" for i in range(4)]
+    for key, unit in (("diameter", "m"), ("packing", ""), ("fill_start", "m"), ("fill_end", "m"),
+                      ("mass_scale", "")):
+        values = best["physical"][key]
+        if isinstance(values, list):
+            for label, v in zip(labels, values):
+                w.writerow(["design", f"{key}[{label}]", f"{v:.10g}", "", "", unit, ""])
+        else:
+            w.writerow(["design", key, f"{values:.10g}", "", "", unit, ""])
+    w.writerow(["objective", name, f"{best['objective']:.10g}", "", "", "", ""])
+    for k, p in record["paper_arrangements"].items():
+        w.writerow(["objective", f"{p['name']} {name} ({p['particle_mass_kg'] * 1e3:.1f} g)",
+                    f"{p['objective']:.10g}", "", "", "", ""])
+        w.writerow(["objective", f"improvement factor over {p['name']}", f"{record['improvement_factor'][k]:.6g}",
+                    "", "", "", ""])
+    w.writerow(["mass", "particle mass", f"{best['particle_mass_kg']:.10g}", f"{budget:.10g}",
+                f"{budget - best['particle_mass_kg']:.6g}", "kg", ""])
+    for c in best["constraints"]:
+        w.writerow(["constraint", f"{c['name']} {c['kind']}", f"{c['value']:.10g}", f"{c['bound']:.10g}",
+                    f"{c['margin']:.6g}", c["unit"], c["satisfied"]])
+    for k, (z, f) in enumerate(zip(best["zeta"], best["frequency_hz"])):
+        w.writerow(["zeta", f"mode {k + 1} ({f:.1f} Hz)", "unresolved" if z is None else f"{z:.6g}", "", "", "", ""])
+    for p in record["paper_arrangements"].values():
+        for k, z in enumerate(p["zeta"]):
+            w.writerow([f"zeta {p['name']}", f"mode {k + 1}", "unresolved" if z is None else f"{z:.6g}", "", "", "",
+                        ""])
+    io.write_text(path, buf.getvalue())
+
+
+def _plots(out_dir, record, problem):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import Normalize
+
+    from pdjax.plate_system import EXCITATION_XY, MEASUREMENT_XY
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for r in record["runs"]:
+        ax.plot(range(1, len(r["history"]) + 1), r["history"], lw=1, label=f"{r['material']} start {r['start'] + 1}")
+    sense = record["objective"]["sense"]
+    for k, p in record["paper_arrangements"].items():
+        v = (-1 if sense == "max" else 1) * math.log(p["objective"])
+        ax.axhline(v, ls="--", lw=0.8, color="k" if k == "partial" else "0.5", label=f"paper {p['name']}")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("loss (" + ("−ln" if sense == "max" else "ln") + " objective)")
+    ax.set_title(f"plate, convergence, objective {record['objective']['name']}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    io.save_figure(fig, os.path.join(out_dir, "convergence.png"))
+    plt.close(fig)
+
+    mm, side = 1e3, problem.length
+    norm = Normalize(problem.packing_min if problem.packing_min < 1 else 0.0, 1.0)
+    cmap = plt.get_cmap("viridis")
+    panels = [("optimum", record["optimum"]), ("paper", record["paper_arrangements"]["partial"])]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.6))
+    for a, (kind, s) in zip(axes, panels):
+        p = s["physical"]
+        a.add_patch(plt.Rectangle((0, 0), side * mm, side * mm, fc="0.92", ec="k"))
+        n = problem.holes_per_direction
+        for i, lateral in enumerate(problem.laterals):
+            c = (0.5 * side + lateral) * mm
+            lo, hi = p["fill_start"][i] * mm, p["fill_end"][i] * mm
+            line = dict(color="0.6", lw=1)
+            if i < n:  # along x
+                a.plot([0, side * mm], [c, c], **line)
+                if hi > lo:
+                    a.plot([lo, hi], [c, c], color=cmap(norm(p["packing"][i])), lw=6, solid_capstyle="butt")
+                    a.text(0.5 * (lo + hi), c + 5, f"Θ {p['packing'][i]:.2f}", ha="center", fontsize=7)
+            else:
+                a.plot([c, c], [0, side * mm], **line)
+                if hi > lo:
+                    a.plot([c, c], [lo, hi], color=cmap(norm(p["packing"][i])), lw=6, solid_capstyle="butt")
+                    a.text(c + 4, 0.5 * (lo + hi), f"Θ {p['packing'][i]:.2f}", rotation=90, va="center", fontsize=7)
+        a.plot(*(np.asarray(EXCITATION_XY) * mm), "r*", ms=12, label="excitation")
+        for k, (x, y) in enumerate(MEASUREMENT_XY):
+            a.plot(x * mm, y * mm, "ks" if k == problem.measurement else "k.", ms=6)
+            a.text(x * mm + 4, y * mm + 4, f"#{k + 1}", fontsize=8)
+        a.set_xlim(-5, side * mm + 5)
+        a.set_ylim(-5, side * mm + 5)
+        a.set_aspect("equal")
+        a.set_xlabel("x (mm)")
+        a.set_ylabel("y (mm)")
+        title = (f"optimum: {s['material']}, d = {p['diameter'] * mm:.3f} mm" if kind == "optimum"
+                 else f"paper's {s['name']}: WC, d = 0.5 mm")
+        a.set_title(f"{title}\n{s['particle_mass_kg'] * 1e3:.1f} g, {record['objective']['name']} = "
+                    f"{s['objective']:.4g}", fontsize=9)
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes, shrink=0.7, label="packing ratio Θ")
+    fig.suptitle("fill extents per hole (bars; holes start at x = 0 / y = 0)")
+    io.save_figure(fig, os.path.join(out_dir, "design.png"))
+    plt.close(fig)
+
+
+def describe(record):
+    """A few lines summarising a plate result record."""
+    b = record["optimum"]
+    name = record["objective"]["name"]
+    lines = [f"plate optimum ({b['material']}, d = {b['physical']['diameter'] * 1e3:.3f} mm): {name} = "
+             f"{b['objective']:.5g}",
+             f"  particle mass {b['particle_mass_kg'] * 1e3:.1f} g of budget "
+             f"{record['problem']['mass_budget_kg'] * 1e3:.1f} g; constraints all satisfied: "
+             f"{record['all_constraints_satisfied']} (min margin {min(c['margin'] for c in b['constraints']):.3g})"]
+    for k, p in record["paper_arrangements"].items():
+        lines.append(f"paper's {p['name']}, {p['particle_mass_kg'] * 1e3:.1f} g: {p['objective']:.5g}; "
+                     f"improvement factor {record['improvement_factor'][k]:.3f}")
+    return "\n".join(lines)
+
+
+__all__ = ["DEFAULTS", "describe", "load_config", "run_study"]
