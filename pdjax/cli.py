@@ -164,9 +164,10 @@ def _damping(args):
     bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
     if bad and not plate:
         raise RuntimeError(f"no resonance found for modes {bad}: refine --resolution-hz")
-    if plate:
-        from pdjax.plate_system import particle_mass
+    if plate:  # an unresolved mode reports its undamped coupled resonance, zeta null
+        from pdjax.plate_system import particle_mass, resonances
 
+        f = np.where(np.isfinite(f), f, np.sort(resonances(system, count)))
         mass = float(particle_mass(system))
     else:
         mass = _particle_mass(bed)

@@ -405,13 +405,11 @@ def plate_damping(sys: ModalSystem, modes=8, measurement=POINT_2, resolution_hz=
     measurement point index ``measurement``, default #2) in bands around ``resonances``.
 
     Resonances within a relative ``merge`` of each other (the square plate's pairs, split
-    slightly by a partial fill) share one band: both members report the same peak. A fit
-    whose frequency falls outside its band (no resonance of its own there), or whose ζ is 1
-    or more (no peak: the fit of a curve rising into a neighbour's hump), gives NaN ζ.
-    ``kwargs`` go to ``linear_frf`` (``force_rms``, ``band_hz``, ``iterations``).
+    slightly by a partial fill) share one band: both members report the same peak. A band
+    without a resonance of its own (the fit's peak outside it, or ζ ≥ 1: a curve rising into
+    a neighbour's hump) gives NaN (``frf.half_power_fit``). ``kwargs`` go to ``linear_frf``
+    (``force_rms``, ``band_hz``, ``iterations``).
     """
     lo, hi = mode_bands(resonances(sys, modes), merge)
-    f, zeta = _linear_damping(sys, modes, resolution_hz, measurement, bands=(tuple(map(float, lo)),
-                                                                            tuple(map(float, hi))), **kwargs)
-    resolved = (f >= jnp.asarray(lo)) & (f <= jnp.asarray(hi)) & (zeta < 1.0)
-    return f, jnp.where(resolved, zeta, jnp.nan)
+    return _linear_damping(sys, modes, resolution_hz, measurement, bands=(tuple(map(float, lo)), tuple(map(float, hi))),
+                           **kwargs)
