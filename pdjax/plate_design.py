@@ -378,12 +378,10 @@ def system(physical: PlatePhysical, problem: PlateProblem, material: Material) -
 
 def fits(freqs, frf, bands, modes=TRACED_MODES):
     """f and ζ of the first ``modes`` modes by ``half_power_fit`` in ``bands`` ((lo, hi),
-    traced or concrete): NaN where unresolved (fit outside its band, or ζ ≥ 1)."""
+    traced or concrete): NaN where unresolved (no resonance of the fit in its band)."""
     lo, hi = (jnp.asarray(b)[:modes] for b in bands)
     out = [half_power_fit(freqs, frf, lo[k], hi[k]) for k in range(modes)]
-    f = jnp.stack([r[0] for r in out])
-    z = jnp.stack([r[1] for r in out])
-    return f, jnp.where((f >= lo) & (f <= hi) & (z < 1.0), z, jnp.nan)
+    return jnp.stack([r[0] for r in out]), jnp.stack([r[1] for r in out])
 
 
 def evaluate_physical(physical: PlatePhysical, problem: PlateProblem, material: Material) -> Outputs:
