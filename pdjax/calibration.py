@@ -153,7 +153,7 @@ def _paper_fit_functions():
 
         return res(theta), jax.jacfwd(res)(theta)
 
-    return optimiser, step, jacobian
+    return optimiser, step, jacobian, jax.jit(lambda theta, data: loss(theta, *data))
 
 
 class Fit(eqx.Module):
@@ -181,13 +181,16 @@ def default_start():
     return Closure(jnp.asarray(1.6e8), jnp.asarray(0.5), jnp.asarray(1.0))
 
 
-def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, progress=None, measured=None):
+def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, progress=None, measured=None,
+              uncertainty=True):
     """Fit the closure to the visible Table-4 values of ``keys`` (default: all visible).
 
     **Arguments:** ``start`` closure (default ``default_start()``); at most ``max_steps``
     L-BFGS steps, stopping when the loss improves by less than ``tol``; ``progress(step,
     loss, seconds)`` called after each step; ``measured`` {key: [ζ1..ζ5]} to fit instead
-    of Table 4 (e.g. synthetic data). **Returns** a ``Fit``.
+    of Table 4 (e.g. synthetic data); ``uncertainty`` False skips the Laplace covariance
+    (NaN), whose Jacobian is evaluated eagerly (~25 s; leave-one-out refits need none).
+    **Returns** a ``Fit``.
     """
     table = paper.table4("experiment") if measured is None else measured
     keys = tuple(sorted(table) if keys is None else keys)
@@ -196,7 +199,7 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
         raise ValueError(f"keys {missing} have no measured values (withheld or unknown); "
                          f"allowed: {sorted(table)}")
     data = (*_configs(keys), jnp.array([table[k] for k in keys]))
-    optimiser, step, jacobian = _paper_fit_functions()
+    optimiser, step, jacobian, loss = _paper_fit_functions()
     theta = to_unconstrained(default_start() if start is None else start)
     state = optimiser.init(theta)
     clock, previous, steps = time.time(), math.inf, 0
@@ -210,6 +213,9 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
         if previous - value < tol:
             break
         previous = value
+    if not uncertainty:
+        return Fit(from_unconstrained(theta), theta, loss(theta, data), jnp.full((theta.size,) * 2, jnp.nan), steps,
+                   keys)
     r, jac = jacobian(theta, data)
     dof = max(r.size - theta.size, 1)
     covariance = jnp.sum(r**2) / dof * jnp.linalg.inv(jac.T @ jac)
@@ -317,8 +323,11 @@ def main(argv=None):
     if args.without is not None:
         left = tuple(float(v) for v in args.without.split(","))
         keys = [k for k in sorted(paper.table4("experiment")) if k != left]
-        sub = calibrate(keys, start=start, max_steps=args.max_steps, tol=args.tol)
-        prediction = [float(z) for z in np.asarray(predict(sub.closure, [left]))[0]]
+        sub = calibrate(keys, start=start, max_steps=args.max_steps, tol=args.tol, uncertainty=False)
+        beam = paper_beam()
+        bands = _bands(beam)  # jitted with them as constants: eagerly the prediction runs op by op (minutes)
+        prediction = [float(z) for z in np.asarray(jax.jit(lambda c: predict(c, [left], beam, bands=bands))(
+            sub.closure))[0]]
         print(json.dumps({"without": list(left), "closure": {n: float(getattr(sub.closure, n)) for n in NAMES},
                           "prediction": prediction}))
         return

@@ -267,9 +267,15 @@ class PlatePhysical(eqx.Module):
     fill_end: jax.Array
     mass_scale: jax.Array
 
+    FIELDS = ("diameter", "packing", "fill_start", "fill_end", "mass_scale")
+
     def as_dict(self):
-        return {k: np.asarray(getattr(self, k)).tolist() for k in
-                ("diameter", "packing", "fill_start", "fill_end", "mass_scale")}
+        return {k: np.asarray(getattr(self, k)).tolist() for k in self.FIELDS}
+
+    @classmethod
+    def from_dict(cls, values):
+        """The inverse of ``as_dict``."""
+        return cls(*(jnp.asarray(values[k], jnp.float64) for k in cls.FIELDS))
 
 
 def hole_volumes(packing, start, end, problem: PlateProblem, order=16):

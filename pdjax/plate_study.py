@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from pdjax import io
-from pdjax.study import _range
+from pdjax.study import read_config
 
 #: Every configuration key: (default, type, lo, hi, unit).
 DEFAULTS = {
@@ -48,6 +48,7 @@ DEFAULTS = {
     "spheres_per_hole": (5, int, 1, 20, ""),
     "shear_nodes": (24, int, 2, 64, ""),
     "resolution_hz": (1.0, float, 0.25, 5.0, "Hz"),
+    "time_domain": (True, bool, None, None, ""),
 }
 CHOICES = {"objective": ("min_damping", "damping_per_mass", "peak_accelerance", "rms_accelerance"),
            "method": ("adam", "lbfgs"), "structure": ("plate",)}
@@ -57,46 +58,11 @@ ARRANGEMENT_NAMES = {"full": "arrangement 1 (full)", "partial": "arrangement 2 (
 def load_config(path=None, overrides=None):
     """``DEFAULTS`` updated by the TOML at ``path`` and ``overrides``, every value checked.
     **Raises** ``ValueError``: one line naming the file, the key, the value, the range, the unit."""
-    from pdjax.material import PARTICLE_MATERIALS
-
-    where = f"config {path}" if path else "config"
-    table = io.read_toml(path) if path is not None else {}
-    table.update(overrides or {})
-    config = {k: v[0] for k, v in DEFAULTS.items()}
-    for key, value in table.items():
-        if key not in DEFAULTS:
-            raise ValueError(f"{where}: unknown key {key!r} (allowed: {', '.join(sorted(DEFAULTS))})")
-        _, kind, lo, hi, unit = DEFAULTS[key]
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
-            raise ValueError(f"{where}: key {key!r} must be {kind.__name__}, got {value!r}")
-        if kind in (int, float) and not (lo <= value <= hi):
-            raise ValueError(f"{where}: key {key!r} = {value!r} is outside the allowed range {_range(lo, hi, unit)}")
-        if key in CHOICES and value not in CHOICES[key]:
-            raise ValueError(f"{where}: key {key!r} = {value!r} is not one of {list(CHOICES[key])}")
-        if key == "materials" and (not value or any(m not in PARTICLE_MATERIALS for m in value)):
-            raise ValueError(f"{where}: key 'materials' = {value!r} must be a non-empty list of "
-                             f"{sorted(PARTICLE_MATERIALS)}")
-        if key == "modes":
-            bad = [x for x in value if isinstance(x, bool) or not isinstance(x, int) or not lo <= x <= hi]
-            if bad or not value:
-                raise ValueError(f"{where}: key 'modes' = {value!r} must be a non-empty list of mode numbers in "
-                                 f"{_range(lo, hi, unit)} (the plate's modes 6-8 merge into one hump: no "
-                                 "traced damping ratio)")
-        if key == "band_hz" and value:
-            bad = [x for x in value if isinstance(x, bool) or not isinstance(x, int | float) or not lo <= x <= hi]
-            if bad or len(value) != 2 or value[0] >= value[1]:
-                raise ValueError(f"{where}: key 'band_hz' = {value!r} must be [] or [lo, hi] with lo < hi in "
-                                 f"{_range(lo, hi, unit)}")
-        config[key] = value
+    config, where = read_config(path, overrides, DEFAULTS, CHOICES)
     budget = config["mass_budget_g"]
     if budget != -1.0 and budget <= 0.0:
         raise ValueError(f"{where}: key 'mass_budget_g' = {budget!r} is outside the allowed range (0, 5000] g "
                          "(or -1: the paper's arrangement 2)")
-    if config["diameter_mm_min"] >= config["diameter_mm_max"]:
-        raise ValueError(f"{where}: key 'diameter_mm_min' = {config['diameter_mm_min']!r} must be below "
-                         f"'diameter_mm_max' = {config['diameter_mm_max']!r}")
     return config
 
 
@@ -131,6 +97,27 @@ def make_objective(config, problem):
     if name == "peak_accelerance":
         return design.peak_accelerance(band=band, point=point)
     return design.rms_accelerance(band=band, point=point)
+
+
+def _time_domain(problem, physical, material, value_fn):
+    """ζ of modes 1–5, their frequencies, the objective's value and the ``design.Outputs`` on
+    the time-domain route: the simulated test (diffrax, ``frf_damping``: random force at the
+    calibration's level, H1 at the measurement point, fitted half-power) of the same traced
+    system."""
+    import jax.numpy as jnp
+
+    from pdjax import design
+    from pdjax import plate_design as pd
+    from pdjax.damping import frf_damping
+
+    sys = pd.system(physical, problem, material)
+    est = frf_damping(sys, modes=5, force_rms=problem.force_rms, band_hz=problem.band_hz,
+                      resolution_hz=problem.resolution_hz, measurement=problem.measurement)
+    points = problem.modes.phi_measure.shape[1]
+    frf = jnp.full((points, est.freqs.shape[0]), jnp.nan + 0j).at[problem.measurement].set(est.frf)
+    out = design.Outputs(est.zeta, est.frequency_hz, jnp.asarray(est.freqs), frf,
+                         pd.particle_mass(physical, problem, material), jnp.asarray(problem.structure_mass), physical)
+    return _finite(est.zeta), [float(x) for x in est.frequency_hz], float(value_fn(out)), out
 
 
 def _finite(values):
@@ -193,6 +180,15 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
     progress(f"optimum: {best['material']}, objective {best['objective']:.6g}, "
              f"mass {best['particle_mass_kg'] * 1e3:.2f} g")
     improvement = {k: (best["objective"] / p["objective"]) ** (-sign) for k, p in paper.items()}
+    improvement_td = None
+    if config["time_domain"]:  # the optimiser's linearised route, checked by the simulated test
+        for s in (best, *paper.values()):
+            progress(f"time-domain check of {s.get('name', 'the optimum')} (simulated test, ~20 s) ...")
+            physical, material = pd.PlatePhysical.from_dict(s["physical"]), design.as_material(s["material"])
+            z, f, v, _ = _time_domain(problem, physical, material, value_fn)
+            s.update(zeta_time_domain=z, frequency_hz_time_domain=f, objective_time_domain=v)
+        improvement_td = {k: (best["objective_time_domain"] / p["objective_time_domain"]) ** (-sign)
+                          for k, p in paper.items()}
     band = objective_band(config, problem) if "accelerance" in config["objective"] else None
     record = {
         **io.provenance(config),
@@ -212,6 +208,7 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         "all_constraints_satisfied": all(c["satisfied"] for c in best["constraints"]),
         "paper_arrangements": paper,
         "improvement_factor": improvement,
+        "improvement_factor_time_domain": improvement_td,
         "runs": [{k: v for k, v in r.items() if k != "constraints"} for r in runs],
         "seconds": {"optimisation": t_opt, "total": time.time() - clock},
     }
@@ -248,6 +245,16 @@ def _write_csv(path, record):
                     f"{p['objective']:.10g}", "", "", "", ""])
         w.writerow(["objective", f"improvement factor over {p['name']}", f"{record['improvement_factor'][k]:.6g}",
                     "", "", "", ""])
+        if record["improvement_factor_time_domain"] is not None:
+            w.writerow(["objective", f"{p['name']} {name} (time domain)", f"{p['objective_time_domain']:.10g}",
+                        "", "", "", ""])
+            w.writerow(["objective", f"improvement factor over {p['name']} (time domain)",
+                        f"{record['improvement_factor_time_domain'][k]:.6g}", "", "", "", ""])
+    if "objective_time_domain" in best:
+        w.writerow(["objective", name + " (time domain)", f"{best['objective_time_domain']:.10g}", "", "", "", ""])
+        for k, z in enumerate(best["zeta_time_domain"]):
+            w.writerow(["zeta_time_domain", f"mode {k + 1}", "unresolved" if z is None else f"{z:.6g}", "", "", "",
+                        ""])
     w.writerow(["mass", "particle mass", f"{best['particle_mass_kg']:.10g}", f"{budget:.10g}",
                 f"{budget - best['particle_mass_kg']:.6g}", "kg", ""])
     for c in best["constraints"]:
@@ -337,9 +344,13 @@ def describe(record):
              f"  particle mass {b['particle_mass_kg'] * 1e3:.1f} g of budget "
              f"{record['problem']['mass_budget_kg'] * 1e3:.1f} g; constraints all satisfied: "
              f"{record['all_constraints_satisfied']} (min margin {min(c['margin'] for c in b['constraints']):.3g})"]
+    td = record.get("improvement_factor_time_domain")
+    if td is not None:
+        lines[0] += f", {b['objective_time_domain']:.5g} (time domain)"
     for k, p in record["paper_arrangements"].items():
         lines.append(f"paper's {p['name']}, {p['particle_mass_kg'] * 1e3:.1f} g: {p['objective']:.5g}; "
-                     f"improvement factor {record['improvement_factor'][k]:.3f}")
+                     f"improvement factor {record['improvement_factor'][k]:.3f}"
+                     + (f", {td[k]:.3f} (time domain)" if td is not None else ""))
     return "\n".join(lines)
 
 

@@ -50,40 +50,34 @@ def _range(lo, hi, unit):
     return f"[{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
 
 
-def load_config(path=None, overrides=None):
-    """``DEFAULTS`` updated by the TOML file at ``path`` and ``overrides``; every value checked.
-
-    **Raises** ``ValueError`` with one line naming the file, the key, the value and the range.
-    """
+def read_config(path, overrides, defaults, choices):
+    """``defaults`` ({key: (default, type, lo, hi, unit)}) updated by the TOML file at ``path``
+    and ``overrides``, every value checked (``choices`` {key: allowed values}; ``materials``,
+    ``modes`` and ``band_hz`` by their meaning; ``band_hz`` may be [] where its default is).
+    **Returns** ``(config, where)``. **Raises** ``ValueError``: one line naming the file, the
+    key, the value, the allowed range and the unit."""
     from pdjax.material import PARTICLE_MATERIALS
 
     where = f"config {path}" if path else "config"
-    table = {}
-    if path is not None:
-        table = io.read_toml(path)
+    table = io.read_toml(path) if path is not None else {}
     table.update(overrides or {})
-    config = {k: v[0] for k, v in DEFAULTS.items()}
-    if table.get("structure", "beam") != "beam":
-        raise ValueError(f"{where}: key 'structure' = {table['structure']!r} is not one of ['beam', 'plate'] "
-                         "(the plate study: pdjax.plate_study)")
-    table.pop("structure", None)  # "beam": the default, not part of the beam's configuration (hash unchanged)
+    config = {k: v[0] for k, v in defaults.items()}
     for key, value in table.items():
-        if key not in DEFAULTS:
-            raise ValueError(f"{where}: unknown key {key!r} (allowed: {', '.join(sorted(DEFAULTS))})")
-        _, kind, lo, hi, unit = DEFAULTS[key]
+        if key not in defaults:
+            raise ValueError(f"{where}: unknown key {key!r} (allowed: {', '.join(sorted(defaults))})")
+        default, kind, lo, hi, unit = defaults[key]
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
             raise ValueError(f"{where}: key {key!r} must be {kind.__name__}, got {value!r}")
         if kind in (int, float) and not (lo <= value <= hi):
             raise ValueError(f"{where}: key {key!r} = {value!r} is outside the allowed range {_range(lo, hi, unit)}")
-        if key in CHOICES and value not in CHOICES[key]:
-            raise ValueError(f"{where}: key {key!r} = {value!r} is not one of {list(CHOICES[key])}")
-        if key == "materials":
-            if not value or any(m not in PARTICLE_MATERIALS for m in value):
-                raise ValueError(f"{where}: key 'materials' = {value!r} must be a non-empty list of "
-                                 f"{sorted(PARTICLE_MATERIALS)}")
-        if key in ("modes", "band_hz"):
+        if key in choices and value not in choices[key]:
+            raise ValueError(f"{where}: key {key!r} = {value!r} is not one of {list(choices[key])}")
+        if key == "materials" and (not value or any(m not in PARTICLE_MATERIALS for m in value)):
+            raise ValueError(f"{where}: key 'materials' = {value!r} must be a non-empty list of "
+                             f"{sorted(PARTICLE_MATERIALS)}")
+        if key in ("modes", "band_hz") and not (key == "band_hz" and value == [] == default):
             number = int if key == "modes" else int | float
             bad = [x for x in value if isinstance(x, bool) or not isinstance(x, number) or not lo <= x <= hi]
             if bad or not value or (key == "band_hz" and (len(value) != 2 or value[0] >= value[1])):
@@ -93,6 +87,18 @@ def load_config(path=None, overrides=None):
     if config["diameter_mm_min"] >= config["diameter_mm_max"]:
         raise ValueError(f"{where}: key 'diameter_mm_min' = {config['diameter_mm_min']!r} must be below "
                          f"'diameter_mm_max' = {config['diameter_mm_max']!r}")
+    return config, where
+
+
+def load_config(path=None, overrides=None):
+    """``DEFAULTS`` updated by the TOML file at ``path`` and ``overrides``; every value checked.
+
+    **Raises** ``ValueError`` with one line naming the file, the key, the value and the range.
+    """
+    defaults = {**DEFAULTS, "structure": ("beam", str, None, None, "")}
+    config, where = read_config(path, overrides, defaults, {**CHOICES, "structure": ("beam", "plate")})
+    if config.pop("structure") != "beam":  # not part of the beam's configuration (its hash is unchanged)
+        raise ValueError(f"{where}: a plate configuration is run by pdjax.plate_study")
     if config["diameter_mm_max"] > config["hole_diameter_mm"] / 5.0:
         raise ValueError(f"{where}: key 'diameter_mm_max' = {config['diameter_mm_max']!r} is outside the allowed "
                          f"range (0, {config['hole_diameter_mm'] / 5.0:g}] mm (a fifth of the hole diameter)")

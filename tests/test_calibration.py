@@ -88,7 +88,7 @@ def test_prediction_gradient_matches_finite_differences():
     def f(t):
         return jnp.sum(jnp.log(calibration.predict(calibration.from_unconstrained(t), key, beam, bands=bands)))
 
-    g = np.asarray(jax.grad(f)(theta))
+    g = np.asarray(jax.jit(jax.grad(f))(theta))  # eagerly, op by op, it took minutes
     fj = jax.jit(f)
     for i in range(3):
         h = 1e-4
@@ -98,14 +98,18 @@ def test_prediction_gradient_matches_finite_differences():
 
 
 _RECOVERY = """
-import json, numpy as np, jax.numpy as jnp
+import json, jax, numpy as np, jax.numpy as jnp
 from pdjax import calibration
+from pdjax.beam import paper_beam
 truth = calibration.Closure(jnp.asarray(2.5e8), jnp.asarray(0.5), jnp.asarray(1.0))
 keys = [(0.1, 1.0), (0.5, 0.5), (0.5, 1.0)]
-zeta = np.asarray(calibration.predict(truth, keys))
+beam = paper_beam()
+bands = calibration._bands(beam)
+zeta = np.asarray(jax.jit(lambda c: calibration.predict(c, keys, beam, bands=bands))(truth))  # eagerly: minutes
 assert np.all(np.isfinite(zeta) & (zeta > 0)), zeta
 synthetic = {k: list(map(float, zeta[i])) for i, k in enumerate(keys)}
-fit = calibration.calibrate(keys, start=calibration.default_start(), measured=synthetic, max_steps=30, tol=1e-12)
+fit = calibration.calibrate(keys, start=calibration.default_start(), measured=synthetic, max_steps=10, tol=1e-12,
+                            uncertainty=False)  # the covariance's eager Jacobian: ~25 s more
 print(json.dumps({"loss": float(fit.loss), **{n: float(getattr(fit.closure, n)) for n in calibration.NAMES}}))
 """
 

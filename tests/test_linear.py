@@ -62,5 +62,5 @@ def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(b
     out = np.asarray(zeta(z))
     assert np.isnan(out[[1, 3]]).all()
     np.testing.assert_allclose(out[[0, 2, 4]], z[[0, 2, 4]], rtol=5e-3)  # 1 Hz lines
-    g = np.asarray(jax.grad(lambda z: zeta(z)[0])(z))
+    g = np.asarray(jax.jit(jax.grad(lambda z: zeta(z)[0]))(z))
     assert np.isfinite(g).all() and abs(g[0] - 1) < 5e-3

@@ -181,3 +181,23 @@ def test_bad_plate_config_is_one_line_exit_2(tmp_path, capsys, text, needle):
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert needle in err and str(path) in err
+
+
+@pytest.mark.slow
+def test_time_domain_check_agrees_with_the_linearised_route(problem, objective):
+    """The study's time-domain re-evaluation (simulated test of the same traced system, H1 at
+    point #2) against the optimiser's linearised route on the same lines, arrangement 2 at the
+    test level: the band-RMS accelerance within 5 % (docs/MODEL.md §15.1: 1–2 % at the
+    default size)."""
+    from pdjax.linear import linear_frf
+    from pdjax.plate_study import _time_domain
+
+    value_fn, _ = objective
+    physical = pd.paper_physical(problem, "partial")
+    zeta, freqs, simulated, out = _time_domain(problem, physical, WC, value_fn)
+    lines = out.freqs[1:]  # not 0 Hz
+    frf = linear_frf(pd.system(physical, problem, WC), lines, force_rms=problem.force_rms,
+                     band_hz=problem.band_hz, iterations=6)  # converged (the small problem uses 1 pass)
+    linear = float(value_fn(dataclasses.replace(out, freqs=lines, accelerance=frf)))
+    assert len(zeta) == len(freqs) == 5
+    assert abs(simulated / linear - 1) < 0.05, (simulated, linear)
