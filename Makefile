@@ -19,7 +19,7 @@ run: $(STAMP)
 	$(BIN)/pdjax reproduce
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 clean:
 	rm -rf $(VENV)
