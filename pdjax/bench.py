@@ -175,8 +175,10 @@ def numpy_half_power_fit(freqs, frf, f_lo, f_hi, level=0.5):
     root_weight = (receptance[use] / peak) ** 2
     basis = np.stack([x**2, x, np.ones_like(x)], axis=-1) * root_weight[:, None]
     a, b, c = np.linalg.lstsq(basis, y * root_weight, rcond=None)[0]
-    one_minus = -b / (2.0 * math.sqrt(a * c))
-    return top * (c / a) ** 0.25, math.sqrt(max(0.5 * (1.0 - one_minus), 0.0))
+    if not (a > 0 and c > 0):
+        return math.nan, math.nan
+    zeta2, f_n = 0.5 * (1.0 + b / (2.0 * math.sqrt(a * c))), top * (c / a) ** 0.25
+    return (f_n, math.sqrt(zeta2)) if 0 < zeta2 < 1 and f_lo <= f_n <= f_hi else (math.nan, math.nan)
 
 
 def numpy_predict(arrays, problem, vectorised=False, condensed=False):

@@ -44,7 +44,7 @@ def test_modes_json_contract(capsys):
     (["damping", "--diameter-mm", "3", "--json"], "particle diameter = 0.003 m"),
     (["damping", "--material", "lead", "--json"], "material = 'lead'"),
     (["damping", "--structure", "disk", "--json"], "structure = 'disk'"),
-    (["damping", "--arrangement", "full", "--json"], "--arrangement, --partial-fraction and --point apply to --structure plate"),
+    (["damping", "--arrangement", "full", "--json"], "--partial-fraction and --point apply to --structure plate"),
     (["modes", "--count", "0"], "count = 0"),
     (["simulate", "--duration", "-1", "--out", "/tmp/pdjax-never"], "duration = -1 s"),
 ])
