@@ -386,38 +386,55 @@ def loss_from(value_fn, sense):
 # ----------------------------------------------------------------------------- constraints
 
 
+def constraint_row(name, value, bound, kind, unit):
+    """One row of a constraint report: ``value`` against ``bound`` (``kind`` ">=" or "<="),
+    its ``margin`` (≥ 0 when satisfied) and ``unit``."""
+    value, bound = float(value), float(bound)
+    margin = value - bound if kind == ">=" else bound - value
+    return {"name": name, "value": value, "bound": bound, "kind": kind, "margin": margin, "unit": unit,
+            "satisfied": bool(margin >= 0.0)}
+
+
+def shared_constraints(physical, problem, mass, hole_names):
+    """The constraint rows of every design, beam or plate: the particle diameter (the
+    problem's box, the material's validity, a fifth of the hole diameter), the particle
+    ``mass`` (kg) against the budget, and per hole (named by ``hole_names``) Θ and the fill
+    extent inside the hole."""
+    p = jax.tree.map(np.asarray, physical)
+    lo, hi = problem.diameter_range
+    rows = [constraint_row("particle diameter", p.diameter, lo, ">=", "m"),
+            constraint_row("particle diameter", p.diameter, hi, "<=", "m"),
+            constraint_row("particle diameter (material validity)", p.diameter, DIAMETER_RANGE[1], "<=", "m"),
+            constraint_row("particle diameter (fifth of hole diameter)", p.diameter, problem.hole_diameter / 5.0,
+                           "<=", "m"),
+            constraint_row("particle mass budget", mass, problem.mass_budget, "<=", "kg")]
+    for i, name in enumerate(hole_names):
+        rows += [constraint_row(f"hole {name} packing Theta", p.packing[i], 0.0, ">=", ""),
+                 constraint_row(f"hole {name} packing Theta", p.packing[i], 1.0, "<=", ""),
+                 constraint_row(f"hole {name} packing Theta (problem minimum)", p.packing[i], problem.packing_min,
+                                ">=", ""),
+                 constraint_row(f"hole {name} fill_start", p.fill_start[i], 0.0, ">=", "m"),
+                 constraint_row(f"hole {name} fill_end", p.fill_end[i], problem.length, "<=", "m"),
+                 constraint_row(f"hole {name} fill length", p.fill_end[i] - p.fill_start[i], problem.min_fill_length,
+                                ">=", "m")]
+    return rows
+
+
 def constraints(physical: Physical, problem: Problem, material: Material):
     """Every constraint of the design with its margin (≥ 0 when satisfied), as a list of
-    ``{"name", "value", "bound", "kind", "margin", "unit", "satisfied"}``."""
+    ``{"name", "value", "bound", "kind", "margin", "unit", "satisfied"}``: ``shared_constraints``
+    and the holes' walls (to the faces and to each other)."""
     p = jax.tree.map(np.asarray, physical)
-    rows = []
-
-    def add(name, value, bound, kind, unit):
-        value, bound = float(value), float(bound)
-        margin = value - bound if kind == ">=" else bound - value
-        rows.append({"name": name, "value": value, "bound": bound, "kind": kind, "margin": margin, "unit": unit,
-                     "satisfied": bool(margin >= 0.0)})
-
-    lo, hi = problem.diameter_range
-    add("particle diameter", p.diameter, lo, ">=", "m")
-    add("particle diameter", p.diameter, hi, "<=", "m")
-    add("particle diameter (material validity)", p.diameter, DIAMETER_RANGE[1], "<=", "m")
-    add("particle diameter (fifth of hole diameter)", p.diameter, problem.hole_diameter / 5.0, "<=", "m")
-    m = float(particle_mass(physical, problem, material))
-    add("particle mass budget", m, problem.mass_budget, "<=", "kg")
+    rows = shared_constraints(physical, problem, particle_mass(physical, problem, material), range(problem.holes))
     h, w = 0.5 * problem.height, 0.5 * problem.width
     for i in range(problem.holes):
-        add(f"hole {i} packing Theta", p.packing[i], 0.0, ">=", "")
-        add(f"hole {i} packing Theta", p.packing[i], 1.0, "<=", "")
-        add(f"hole {i} packing Theta (problem minimum)", p.packing[i], problem.packing_min, ">=", "")
-        add(f"hole {i} fill_start", p.fill_start[i], 0.0, ">=", "m")
-        add(f"hole {i} fill_end", p.fill_end[i], problem.length, "<=", "m")
-        add(f"hole {i} fill length", p.fill_end[i] - p.fill_start[i], problem.min_fill_length, ">=", "m")
-        add(f"hole {i} wall (top/bottom)", h - abs(p.offset[i]) - problem.radius, problem.min_wall, ">=", "m")
-        add(f"hole {i} wall (side)", w - abs(p.lateral[i]) - problem.radius, problem.min_wall, ">=", "m")
+        rows += [constraint_row(f"hole {i} wall (top/bottom)", h - abs(p.offset[i]) - problem.radius,
+                                problem.min_wall, ">=", "m"),
+                 constraint_row(f"hole {i} wall (side)", w - abs(p.lateral[i]) - problem.radius, problem.min_wall,
+                                ">=", "m")]
         for j in range(i):
             gap = math.hypot(p.offset[i] - p.offset[j], p.lateral[i] - p.lateral[j]) - 2 * problem.radius
-            add(f"wall between holes {j} and {i}", gap, problem.min_wall, ">=", "m")
+            rows.append(constraint_row(f"wall between holes {j} and {i}", gap, problem.min_wall, ">=", "m"))
     return rows
 
 

@@ -462,31 +462,10 @@ def paper_mass(problem: PlateProblem, arrangement):
 
 
 def constraints(physical: PlatePhysical, problem: PlateProblem, material: Material):
-    """Every constraint with its margin (≥ 0 when satisfied), as ``design.constraints``."""
-    p = jax.tree.map(np.asarray, physical)
-    rows = []
-
-    def add(name, value, bound, kind, unit):
-        value, bound = float(value), float(bound)
-        margin = value - bound if kind == ">=" else bound - value
-        rows.append({"name": name, "value": value, "bound": bound, "kind": kind, "margin": margin, "unit": unit,
-                     "satisfied": bool(margin >= 0.0)})
-
-    lo, hi = problem.diameter_range
-    add("particle diameter", p.diameter, lo, ">=", "m")
-    add("particle diameter", p.diameter, hi, "<=", "m")
-    add("particle diameter (material validity)", p.diameter, DIAMETER_RANGE[1], "<=", "m")
-    add("particle diameter (fifth of hole diameter)", p.diameter, problem.hole_diameter / 5.0, "<=", "m")
-    add("particle mass budget", particle_mass(physical, problem, material), problem.mass_budget, "<=", "kg")
-    for i in range(problem.holes):
-        name = hole_name(i, problem)
-        add(f"hole {name} packing Theta", p.packing[i], 0.0, ">=", "")
-        add(f"hole {name} packing Theta", p.packing[i], 1.0, "<=", "")
-        add(f"hole {name} packing Theta (problem minimum)", p.packing[i], problem.packing_min, ">=", "")
-        add(f"hole {name} fill_start", p.fill_start[i], 0.0, ">=", "m")
-        add(f"hole {name} fill_end", p.fill_end[i], problem.length, "<=", "m")
-        add(f"hole {name} fill length", p.fill_end[i] - p.fill_start[i], problem.min_fill_length, ">=", "m")
-    return rows
+    """Every constraint with its margin (≥ 0 when satisfied), as ``design.constraints``: the
+    shared rows (``design.shared_constraints``), holes named x0…x3, y0…y3."""
+    return design.shared_constraints(physical, problem, particle_mass(physical, problem, material),
+                                     [hole_name(i, problem) for i in range(problem.holes)])
 
 
 def hole_name(i, problem: PlateProblem):

@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from pdjax import io
-from pdjax.study import read_config
+from pdjax.study import read_config, run_starts, write_outputs
 
 #: Every configuration key: (default, type, lo, hi, unit).
 DEFAULTS = {
@@ -160,22 +160,11 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         paper[arrangement] = s
         progress(f"paper's {s['name']}: objective {s['objective']:.6g}, mass {s['particle_mass_kg'] * 1e3:.1f} g")
     progress(f"mass budget {problem.mass_budget * 1e3:.2f} g")
-    os.makedirs(out_dir, exist_ok=True)
-    checkpoint = os.path.join(out_dir, "checkpoint.npz")
-    if not resume and os.path.exists(checkpoint):
-        os.remove(checkpoint)
-    result = design.run(problem, objective, materials=tuple(config["materials"]), method=config["method"],
-                        steps=config["steps"], num_starts=config["starts"], seed=config["seed"],
-                        learning_rate=config["learning_rate"], start_scale=config["start_scale"],
-                        checkpoint=checkpoint, checkpoint_every=config["checkpoint_every"], resume=resume,
-                        config=config, progress=progress, stop_after=stop_after)
-    if result is None:
+    optimised = run_starts(out_dir, problem, objective, config, resume, progress, stop_after, pd.to_physical, summary)
+    if optimised is None:
         return None
+    runs, _ = optimised
     t_opt = time.time() - clock
-    runs = []
-    for r in result["runs"]:
-        physical = pd.to_physical(r["design"], problem, design.as_material(r["material"]))
-        runs.append({**summary(physical, r["material"]), "start": r["start"], "history": r["history"]})
     best = min(runs, key=lambda s: sign * s["objective"] if math.isfinite(s["objective"]) else math.inf)
     progress(f"optimum: {best['material']}, objective {best['objective']:.6g}, "
              f"mass {best['particle_mass_kg'] * 1e3:.2f} g")
@@ -212,14 +201,7 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         "runs": [{k: v for k, v in r.items() if k != "constraints"} for r in runs],
         "seconds": {"optimisation": t_opt, "total": time.time() - clock},
     }
-    io.write_json(os.path.join(out_dir, "result.json"), record)
-    _write_csv(os.path.join(out_dir, "result.csv"), record)
-    _plots(out_dir, record, problem)
-    record["seconds"]["total"] = time.time() - clock
-    io.write_json(os.path.join(out_dir, "result.json"), record)
-    progress(f"wrote result.json, result.csv, convergence.png, design.png to {out_dir} "
-             f"({record['seconds']['total']:.0f} s)")
-    return record
+    return write_outputs(out_dir, record, problem, _write_csv, _plots, clock, progress)
 
 
 def _write_csv(path, record):

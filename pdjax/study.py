@@ -219,22 +219,12 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
     if config["match_paper_mass"]:
         problem = dataclasses.replace(problem, mass_budget=min(problem.mass_budget, paper_best["particle_mass_kg"]))
         progress(f"mass budget set to the paper's best configuration's mass: {problem.mass_budget:.6g} kg")
-    os.makedirs(out_dir, exist_ok=True)
-    checkpoint = os.path.join(out_dir, "checkpoint.npz")
-    if not resume and os.path.exists(checkpoint):
-        os.remove(checkpoint)
-    result = design.run(problem, objective, materials=tuple(config["materials"]), method=config["method"],
-                        steps=config["steps"], num_starts=config["starts"], seed=config["seed"],
-                        learning_rate=config["learning_rate"], start_scale=config["start_scale"],
-                        checkpoint=checkpoint, checkpoint_every=config["checkpoint_every"], resume=resume,
-                        config=config, progress=progress, stop_after=stop_after)
-    if result is None:
+    optimised = run_starts(out_dir, problem, objective, config, resume, progress, stop_after, design.to_physical,
+                           summary)
+    if optimised is None:
         return None
+    runs, result = optimised
     t_opt = time.time() - clock
-    runs = []
-    for r in result["runs"]:
-        physical = design.to_physical(r["design"], problem, design.as_material(r["material"]))
-        runs.append({**summary(physical, r["material"]), "start": r["start"], "history": r["history"]})
     best_run = result["runs"][runs.index(min(runs, key=lambda s: sign * s["objective"]))]
     best_material = design.as_material(best_run["material"])
     best_physical = design.to_physical(best_run["design"], problem, best_material)
@@ -271,9 +261,39 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         "runs": [{k: v for k, v in r.items() if k != "constraints"} for r in runs],
         "seconds": {"optimisation": t_opt, "total": time.time() - clock},
     }
+    return write_outputs(out_dir, record, problem, _write_csv, _plots, clock, progress)
+
+
+def run_starts(out_dir, problem, objective, config, resume, progress, stop_after, to_physical, summary):
+    """``design.run`` of ``problem`` under the study's ``config``, checkpointing to
+    ``out_dir``/checkpoint.npz (a stale one is removed unless ``resume``). **Returns**
+    ``(runs, result)``: each run's ``summary(physical, material_name)`` with its start and
+    history, and ``design.run``'s result; ``None`` when ``stop_after`` interrupted it."""
+    from pdjax import design
+
+    os.makedirs(out_dir, exist_ok=True)
+    checkpoint = os.path.join(out_dir, "checkpoint.npz")
+    if not resume and os.path.exists(checkpoint):
+        os.remove(checkpoint)
+    result = design.run(problem, objective, materials=tuple(config["materials"]), method=config["method"],
+                        steps=config["steps"], num_starts=config["starts"], seed=config["seed"],
+                        learning_rate=config["learning_rate"], start_scale=config["start_scale"],
+                        checkpoint=checkpoint, checkpoint_every=config["checkpoint_every"], resume=resume,
+                        config=config, progress=progress, stop_after=stop_after)
+    if result is None:
+        return None
+    runs = [{**summary(to_physical(r["design"], problem, design.as_material(r["material"])), r["material"]),
+             "start": r["start"], "history": r["history"]} for r in result["runs"]]
+    return runs, result
+
+
+def write_outputs(out_dir, record, problem, write_csv, plots, clock, progress):
+    """Write a study's ``result.json``, ``result.csv`` (``write_csv(path, record)``) and
+    figures (``plots(out_dir, record, problem)``), the JSON again with the total time since
+    ``clock``. **Returns** ``record``."""
     io.write_json(os.path.join(out_dir, "result.json"), record)
-    _write_csv(os.path.join(out_dir, "result.csv"), record)
-    _plots(out_dir, record, problem)
+    write_csv(os.path.join(out_dir, "result.csv"), record)
+    plots(out_dir, record, problem)
     record["seconds"]["total"] = time.time() - clock
     io.write_json(os.path.join(out_dir, "result.json"), record)
     progress(f"wrote result.json, result.csv, convergence.png, design.png to {out_dir} "

@@ -201,3 +201,27 @@ def test_time_domain_check_agrees_with_the_linearised_route(problem, objective):
     linear = float(value_fn(dataclasses.replace(out, freqs=lines, accelerance=frf)))
     assert len(zeta) == len(freqs) == 5
     assert abs(simulated / linear - 1) < 0.05, (simulated, linear)
+
+
+@pytest.mark.slow
+def test_cli_plate_study_writes_every_output_with_constraint_margins(tmp_path, capsys):
+    """``pdjax optimise`` on a plate configuration end to end (tiny model, one step): the
+    result files, every constraint satisfied with its margin, the paper's arrangements."""
+    import json
+
+    config = tmp_path / "tiny.toml"
+    config.write_text('structure = "plate"\nmaterials = ["tungsten_carbide"]\nsteps = 1\nstarts = 1\n'
+                      + "".join(f"{k} = {v}\n" for k, v in SMALL.items() if k != "iterations")  # not a key
+                      + "time_domain = false\n")
+    out = tmp_path / "out"
+    assert main(["optimise", "--config", str(config), "--out", str(out), "--quiet"]) == 0
+    assert "improvement factor" in capsys.readouterr().out
+    for name in ("result.json", "result.csv", "convergence.png", "design.png", "checkpoint.npz"):
+        assert (out / name).stat().st_size > 0
+    record = json.loads((out / "result.json").read_text())
+    best = record["optimum"]
+    assert record["structure"] == "plate" and record["all_constraints_satisfied"]
+    assert all(c["margin"] >= 0 for c in best["constraints"])
+    assert best["particle_mass_kg"] <= record["problem"]["mass_budget_kg"]
+    assert set(record["paper_arrangements"]) == {"full", "partial"} and len(best["zeta"]) == 8
+    assert record["improvement_factor_time_domain"] is None
