@@ -10,9 +10,6 @@ paper's arrangements), ``convergence.png``, ``design.png`` (the plate with the o
 per-hole fill extents beside arrangement 2), ``checkpoint.npz`` (``--resume``).
 """
 
-import csv
-import io as _io
-import json
 import math
 import os
 import time
@@ -20,7 +17,7 @@ import time
 import numpy as np
 
 from pdjax import io
-from pdjax.study import read_config, run_starts, write_outputs
+from pdjax.study import budget_rows, convergence_figure, read_config, result_csv, run_starts, write_outputs
 
 #: Every configuration key: (default, type, lo, hi, unit).
 DEFAULTS = {
@@ -205,13 +202,9 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
 
 
 def _write_csv(path, record):
-    buf = _io.StringIO()
-    buf.write("# " + json.dumps(io.provenance(record["config"]), sort_keys=True) + "\n")
-    w = csv.writer(buf)
-    w.writerow(["section", "name", "value", "bound", "margin", "unit", "satisfied"])
-    best, budget = record["optimum"], record["problem"]["mass_budget_kg"]
+    buf, w = result_csv(record)
+    best = record["optimum"]
     name = record["objective"]["name"]
-    w.writerow(["design", "material", best["material"], "", "", "", ""])
     labels = [f"x{i}" for i in range(4)] + [f"y{i}" for i in range(4)]
     for key, unit in (("diameter", "m"), ("packing", ""), ("fill_start", "m"), ("fill_end", "m"),
                       ("mass_scale", "")):
@@ -237,11 +230,7 @@ def _write_csv(path, record):
         for k, z in enumerate(best["zeta_time_domain"]):
             w.writerow(["zeta_time_domain", f"mode {k + 1}", "unresolved" if z is None else f"{z:.6g}", "", "", "",
                         ""])
-    w.writerow(["mass", "particle mass", f"{best['particle_mass_kg']:.10g}", f"{budget:.10g}",
-                f"{budget - best['particle_mass_kg']:.6g}", "kg", ""])
-    for c in best["constraints"]:
-        w.writerow(["constraint", f"{c['name']} {c['kind']}", f"{c['value']:.10g}", f"{c['bound']:.10g}",
-                    f"{c['margin']:.6g}", c["unit"], c["satisfied"]])
+    budget_rows(w, record)
     for k, (z, f) in enumerate(zip(best["zeta"], best["frequency_hz"])):
         w.writerow(["zeta", f"mode {k + 1} ({f:.1f} Hz)", "unresolved" if z is None else f"{z:.6g}", "", "", "", ""])
     for p in record["paper_arrangements"].values():
@@ -260,20 +249,10 @@ def _plots(out_dir, record, problem):
 
     from pdjax.plate_system import EXCITATION_XY, MEASUREMENT_XY
 
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for r in record["runs"]:
-        ax.plot(range(1, len(r["history"]) + 1), r["history"], lw=1, label=f"{r['material']} start {r['start'] + 1}")
-    sense = record["objective"]["sense"]
-    for k, p in record["paper_arrangements"].items():
-        v = (-1 if sense == "max" else 1) * math.log(p["objective"])
-        ax.axhline(v, ls="--", lw=0.8, color="k" if k == "partial" else "0.5", label=f"paper {p['name']}")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("loss (" + ("−ln" if sense == "max" else "ln") + " objective)")
-    ax.set_title(f"plate, convergence, objective {record['objective']['name']}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
-    io.save_figure(fig, os.path.join(out_dir, "convergence.png"))
-    plt.close(fig)
+    sign = -1 if record["objective"]["sense"] == "max" else 1
+    convergence_figure(out_dir, record, f"plate, convergence, objective {record['objective']['name']}",
+                       [(sign * math.log(p["objective"]), "k" if k == "partial" else "0.5", f"paper {p['name']}")
+                        for k, p in record["paper_arrangements"].items()])
 
     mm, side = 1e3, problem.length
     norm = Normalize(problem.packing_min if problem.packing_min < 1 else 0.0, 1.0)

@@ -301,7 +301,9 @@ def write_outputs(out_dir, record, problem, write_csv, plots, clock, progress):
     return record
 
 
-def _write_csv(path, record):
+def result_csv(record):
+    """A study's ``result.csv`` begun: **returns** ``(buffer, writer)`` after the provenance
+    line, the header and the optimum's material row."""
     import csv
     import io as _io
     import json
@@ -310,9 +312,46 @@ def _write_csv(path, record):
     buf.write("# " + json.dumps(io.provenance(record["config"]), sort_keys=True) + "\n")
     w = csv.writer(buf)
     w.writerow(["section", "name", "value", "bound", "margin", "unit", "satisfied"])
+    w.writerow(["design", "material", record["optimum"]["material"], "", "", "", ""])
+    return buf, w
+
+
+def budget_rows(w, record):
+    """The optimum's particle mass against the budget and one row per constraint."""
     best, budget = record["optimum"], record["problem"]["mass_budget_kg"]
+    w.writerow(["mass", "particle mass", f"{best['particle_mass_kg']:.10g}", f"{budget:.10g}",
+                f"{budget - best['particle_mass_kg']:.6g}", "kg", ""])
+    for c in best["constraints"]:
+        w.writerow(["constraint", f"{c['name']} {c['kind']}", f"{c['value']:.10g}", f"{c['bound']:.10g}",
+                    f"{c['margin']:.6g}", c["unit"], c["satisfied"]])
+
+
+def convergence_figure(out_dir, record, title, references=()):
+    """``convergence.png``: the loss of every run against iteration, with horizontal
+    ``references`` ((value, colour, label), in loss units)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for r in record["runs"]:
+        ax.plot(range(1, len(r["history"]) + 1), r["history"], lw=1, label=f"{r['material']} start {r['start'] + 1}")
+    for value, colour, label in references:
+        ax.axhline(value, ls="--", lw=0.8, color=colour, label=label)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("loss (" + ("−ln" if record["objective"]["sense"] == "max" else "ln") + " objective)")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    io.save_figure(fig, os.path.join(out_dir, "convergence.png"))
+    plt.close(fig)
+
+
+def _write_csv(path, record):
+    buf, w = result_csv(record)
+    best = record["optimum"]
     name = record["objective"]["name"]
-    w.writerow(["design", "material", best["material"], "", "", "", ""])
     for key, unit in (("diameter", "m"), ("packing", ""), ("fill_start", "m"), ("fill_end", "m"), ("offset", "m"),
                       ("lateral", "m"), ("mass_scale", "")):
         values = best["physical"][key]
@@ -329,11 +368,7 @@ def _write_csv(path, record):
                     f"{record['paper_best']['objective_time_domain']:.10g}", "", "", "", ""])
         w.writerow(["objective", "improvement factor (time domain)", f"{record['improvement_factor_time_domain']:.6g}",
                     "", "", "", ""])
-    w.writerow(["mass", "particle mass", f"{best['particle_mass_kg']:.10g}", f"{budget:.10g}",
-                f"{budget - best['particle_mass_kg']:.6g}", "kg", ""])
-    for c in best["constraints"]:
-        w.writerow(["constraint", f"{c['name']} {c['kind']}", f"{c['value']:.10g}", f"{c['bound']:.10g}",
-                    f"{c['margin']:.6g}", c["unit"], c["satisfied"]])
+    budget_rows(w, record)
     for k in range(5):
         w.writerow(["zeta_linear", f"mode {k + 1}", f"{best['zeta_linear'][k]:.6g}", "", "", "", ""])
         if "zeta_time_domain" in best:
@@ -350,16 +385,7 @@ def _plots(out_dir, record, problem):
 
     from pdjax.packing import fill_height
 
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for r in record["runs"]:
-        ax.plot(range(1, len(r["history"]) + 1), r["history"], lw=1, label=f"{r['material']} start {r['start'] + 1}")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("loss (" + ("−ln" if record["objective"]["sense"] == "max" else "ln") + " objective)")
-    ax.set_title(f"convergence, objective {record['objective']['name']}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
-    io.save_figure(fig, os.path.join(out_dir, "convergence.png"))
-    plt.close(fig)
+    convergence_figure(out_dir, record, f"convergence, objective {record['objective']['name']}")
 
     best = record["optimum"]
     p = best["physical"]

@@ -154,6 +154,16 @@ def test_resume_equals_uninterrupted(problem, objective, uninterrupted, tmp_path
     ("band_hz = [5000.0, 100.0]", "key 'band_hz' = [5000.0, 100.0] must be [lo, hi]"),
     ("steps = [", "malformed TOML"),
     ("modes = [1, 6]", "key 'modes' = [1, 6] must be a non-empty list of mode numbers in [1, 5]"),
+    # the plate study's keys (pdjax.plate_study), the same checker
+    ("structure = 'plate'\nsteps = 0", "key 'steps' = 0 is outside the allowed range [1, 10000]"),
+    ("structure = 'plate'\nmass_budget_g = -0.5",
+     "key 'mass_budget_g' = -0.5 is outside the allowed range (0, 5000] g"),
+    ("structure = 'plate'\nmin_fill_length_mm = 400.0",
+     "key 'min_fill_length_mm' = 400.0 is outside the allowed range [0, 299] mm"),
+    ("structure = 'plate'\npoint = 5", "key 'point' = 5 is outside the allowed range [1, 4]"),
+    ("structure = 'plate'\nmodes = [2, 7]", "key 'modes' = [2, 7] must be a non-empty list of mode numbers in [1, 5]"),
+    ("structure = 'plate'\nholes = 3", "unknown key 'holes'"),
+    ("structure = 'shell'", "key 'structure' = 'shell' is not one of ['beam', 'plate']"),
 ])
 def test_bad_config_is_one_line_exit_2(tmp_path, capsys, text, needle):
     path = tmp_path / "bad.toml"

@@ -1,7 +1,7 @@
 """Plate design optimisation (pdjax.plate_design, pdjax.plate_study): gradients against finite
 differences, finite gradients at the box's edges (Θ = 1, empty and full-length fills),
 feasibility by construction, the traced system equal to ``plate_system`` at the paper's
-arrangements, exact resume, config errors.
+arrangements, exact resume, the time-domain check, the CLI study (its config errors: test_design.py).
 
 Small models only: Ritz basis 6, eight modes, one sphere per hole, two shear nodes, 4 Hz lines,
 one pass of the shear linearisation.
@@ -162,25 +162,6 @@ def test_budget_scale_is_exact_and_lower_budget_binds(problem):
     m = float(pd.particle_mass(p, tight, WC))
     assert 0.1 * (1 - 1e-9) < m <= 0.1 and 0 < float(p.mass_scale) < 1
 
-
-@pytest.mark.parametrize("text, needle", [
-    ("structure = 'plate'\nsteps = 0", "key 'steps' = 0 is outside the allowed range [1, 10000]"),
-    ("structure = 'plate'\nmass_budget_g = -0.5",
-     "key 'mass_budget_g' = -0.5 is outside the allowed range (0, 5000] g"),
-    ("structure = 'plate'\nmin_fill_length_mm = 400.0",
-     "key 'min_fill_length_mm' = 400.0 is outside the allowed range [0, 299] mm"),
-    ("structure = 'plate'\npoint = 5", "key 'point' = 5 is outside the allowed range [1, 4]"),
-    ("structure = 'plate'\nmodes = [2, 7]", "key 'modes' = [2, 7] must be a non-empty list of mode numbers in [1, 5]"),
-    ("structure = 'plate'\nholes = 3", "unknown key 'holes'"),
-    ("structure = 'shell'", "key 'structure' = 'shell' is not one of ['beam', 'plate']"),
-])
-def test_bad_plate_config_is_one_line_exit_2(tmp_path, capsys, text, needle):
-    path = tmp_path / "bad.toml"
-    path.write_text(text + "\n")
-    code = main(["optimise", "--config", str(path), "--out", str(tmp_path / "out")])
-    err = capsys.readouterr().err
-    assert code == 2 and len(err.strip().splitlines()) == 1, err
-    assert needle in err and str(path) in err
 
 
 @pytest.mark.slow
