@@ -147,13 +147,25 @@ def _paper_fit_functions():
                                           value_fn=lambda t: loss(t, *data))
         return optax.apply_updates(theta, updates), state, value
 
-    def jacobian(theta, data):  # eager: jacfwd of this under jit deadlocks on equinox's host callbacks
+    def jacobian(theta, data):  # eager: under jit, jacfwd's tangent and primal solves can run as
+        # concurrent batched LAPACK calls and wedge XLA's thread pool (pdjax._linalg); seen here
         def res(t):
             return residuals(t, *data, beam, bands)
 
         return res(theta), jax.jacfwd(res)(theta)
 
     return optimiser, step, jacobian, jax.jit(lambda theta, data: loss(theta, *data))
+
+
+def laplace_covariance(theta, keys, measured=None):
+    """Residuals r, their Jacobian J = ∂r/∂θ (``jacfwd``) and the Laplace (Gauss–Newton)
+    covariance σ²(JᵀJ)⁻¹ of the unconstrained parameters ``theta`` fitted to ``keys``
+    (σ² = Σr²/(values − parameters)); ``measured`` as in ``calibrate``."""
+    table = paper.table4("experiment") if measured is None else measured
+    data = (*_configs(keys), jnp.array([table[k] for k in keys]))
+    r, jac = _paper_fit_functions()[2](theta, data)
+    dof = max(r.size - theta.size, 1)
+    return r, jac, jnp.sum(r**2) / dof * jnp.linalg.inv(jac.T @ jac)
 
 
 class Fit(eqx.Module):
@@ -189,7 +201,7 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
     L-BFGS steps, stopping when the loss improves by less than ``tol``; ``progress(step,
     loss, seconds)`` called after each step; ``measured`` {key: [ζ1..ζ5]} to fit instead
     of Table 4 (e.g. synthetic data); ``uncertainty`` False skips the Laplace covariance
-    (NaN), whose Jacobian is evaluated eagerly (~25 s; leave-one-out refits need none).
+    (``laplace_covariance``; NaN then: leave-one-out refits need none).
     **Returns** a ``Fit``.
     """
     table = paper.table4("experiment") if measured is None else measured
@@ -199,7 +211,7 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
         raise ValueError(f"keys {missing} have no measured values (withheld or unknown); "
                          f"allowed: {sorted(table)}")
     data = (*_configs(keys), jnp.array([table[k] for k in keys]))
-    optimiser, step, jacobian, loss = _paper_fit_functions()
+    optimiser, step, _, loss = _paper_fit_functions()
     theta = to_unconstrained(default_start() if start is None else start)
     state = optimiser.init(theta)
     clock, previous, steps = time.time(), math.inf, 0
@@ -213,13 +225,11 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
         if previous - value < tol:
             break
         previous = value
+    final = loss(theta, data)
     if not uncertainty:
-        return Fit(from_unconstrained(theta), theta, loss(theta, data), jnp.full((theta.size,) * 2, jnp.nan), steps,
-                   keys)
-    r, jac = jacobian(theta, data)
-    dof = max(r.size - theta.size, 1)
-    covariance = jnp.sum(r**2) / dof * jnp.linalg.inv(jac.T @ jac)
-    return Fit(from_unconstrained(theta), theta, jnp.mean(r**2), covariance, steps, keys)
+        return Fit(from_unconstrained(theta), theta, final, jnp.full((theta.size,) * 2, jnp.nan), steps, keys)
+    covariance = laplace_covariance(theta, keys, measured)[2]
+    return Fit(from_unconstrained(theta), theta, final, covariance, steps, keys)
 
 
 def leave_one_out(fit: Fit, max_steps=12, tol=1e-6, progress=None):

@@ -97,6 +97,31 @@ def test_prediction_gradient_matches_finite_differences():
         assert g[i] == pytest.approx(fd, rel=2e-3, abs=1e-4)
 
 
+def test_laplace_covariance_matches_finite_differences():
+    """The uncertainty the record ships: its Jacobian against central differences of the
+    residuals, σ²(JᵀJ)⁻¹ recomputed from those, and ``Fit.std`` (delta method) against
+    differences of ``from_unconstrained``."""
+    keys = [(0.5, 0.9)]
+    beam = paper_beam()
+    bands = calibration._bands(beam)
+    theta = calibration.to_unconstrained(CLOSURE)
+    r, jac, cov = (np.asarray(x) for x in calibration.laplace_covariance(theta, keys))
+    data = (jnp.array([0.5e-3]), jnp.array([0.9]), jnp.array([MEASURED[keys[0]]]))
+    res = jax.jit(lambda t: calibration.residuals(t, *data, beam, bands))
+    h = 1e-4
+    fd = np.stack([(np.asarray(res(theta + h * e)) - np.asarray(res(theta - h * e))) / (2 * h)
+                   for e in np.eye(3)], axis=1)
+    np.testing.assert_allclose(r, np.asarray(res(theta)), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(jac, fd, rtol=2e-3, atol=1e-4)
+    np.testing.assert_allclose(cov, np.sum(r**2) / (r.size - 3) * np.linalg.inv(fd.T @ fd), rtol=2e-2)
+    fit = calibration.Fit(CLOSURE, theta, jnp.mean(jnp.asarray(r) ** 2), jnp.asarray(cov), 0, tuple(keys))
+    for i, name in enumerate(calibration.NAMES):
+        e = h * np.eye(3)[i]
+        dp = (float(getattr(calibration.from_unconstrained(theta + e), name))
+              - float(getattr(calibration.from_unconstrained(theta - e), name))) / (2 * h)
+        assert fit.std()[name] == pytest.approx(abs(dp) * math.sqrt(cov[i, i]), rel=1e-6), name
+
+
 _RECOVERY = """
 import json, jax, numpy as np, jax.numpy as jnp
 from pdjax import calibration
