@@ -43,6 +43,23 @@ def _matrices(sys: ModalSystem):
     return mass, stiffness, damping
 
 
+def condensed(sys: ModalSystem, w):
+    """The shear-free, structural-damping-free dynamic stiffness over the modes at the lines
+    ``w`` (rad/s), with the spheres condensed out, (lines, modes, modes), and the modal force
+    per unit excitation force, (lines, modes). See ``_response``."""
+    n = sys.num_modes
+    _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
+    phi = sys.phi_spheres
+    m = sys.sphere_mass
+    d = k[None] - w[:, None] ** 2 * m[None] + 1j * w[:, None] * c[None]  # (lines, spheres)
+    apparent = -(w[:, None] ** 2) * m[None] * (k[None] + 1j * w[:, None] * c[None]) / d
+    # Σ_j φ_kj a_j φ_mj as two real products over the spheres: (lines, modes, modes)
+    outer = (phi[:, None, :] * phi[None, :, :]).reshape(n * n, -1).T
+    coupled = (jnp.real(apparent) @ outer + 1j * (jnp.imag(apparent) @ outer)).reshape(-1, n, n)
+    base = coupled + (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None])
+    return base, jnp.broadcast_to(sys.phi_force.astype(complex), (w.shape[0], n))
+
+
 def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
     """Lines ω (rad/s), modal displacement per unit force x_q (lines, modes), the shear's
     converged equivalent damping (modes × modes) and the force PSD (N²/Hz).
@@ -55,27 +72,20 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
     is ψ_nᵀ Re(Σ_l v̄_l v_lᵀ) ψ_n: one (modes × modes) Gram matrix per pass instead of
     the rates at every node and line.
     """
-    n = sys.num_modes
-    _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
-    phi = sys.phi_spheres
     psi = sys.psi_shear
     w = 2.0 * math.pi * jnp.asarray(freqs)
     df = freqs[1] - freqs[0]
     psd = force_rms**2 / band_hz
-    m = sys.sphere_mass
-    d = k[None] - w[:, None] ** 2 * m[None] + 1j * w[:, None] * c[None]  # (lines, spheres)
-    apparent = -(w[:, None] ** 2) * m[None] * (k[None] + 1j * w[:, None] * c[None]) / d
-    # Σ_j φ_kj a_j φ_mj as two real products over the spheres: (lines, modes, modes)
-    outer = (phi[:, None, :] * phi[None, :, :]).reshape(n * n, -1).T
-    coupled = (jnp.real(apparent) @ outer + 1j * (jnp.imag(apparent) @ outer)).reshape(-1, n, n)
-    base = coupled + (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None])
+    base, force = condensed(sys, w)
     structural = jnp.diag(2.0 * sys.zeta * sys.omega)
-    force = jnp.broadcast_to(sys.phi_force.astype(complex), (w.shape[0], n))
+    if sys.stick_length is not None:
+        base = base + 1j * w[:, None, None] * structural[None]
+        return (w, *_stick_response(sys, w, base, force, psd * df, iterations), psd)
 
     def solve(c_modal):  # pdjax._linalg: LAPACK-free when several devices could wedge its thread pool
         return _linalg.solve(base + 1j * w[:, None, None] * c_modal[None], force)
 
-    shear = jnp.zeros((n, n))
+    shear = jnp.zeros((sys.num_modes,) * 2)
     for _ in range(iterations if psi.shape[1] else 0):
         v = w[:, None] * solve(structural + shear)  # modal velocity per unit force, up to the factor i
         gram = jnp.real(v).T @ jnp.real(v) + jnp.imag(v).T @ jnp.imag(v)  # Re Σ_l v̄_l v_lᵀ
@@ -84,6 +94,36 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
         coefficient = sys.shear_weight * sys.layer_spacing * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
         shear = (psi * coefficient) @ psi.T
     return w, solve(structural + shear), shear, psd
+
+
+def _stick_response(sys, w, base, force, weight, iterations):
+    """x_q (lines, modes) and the shear nodes' modal impedance g = s²Z (lines, nodes) when the
+    layers stick below δ_y (``sys.stick_length``; docs/MODEL.md §13).
+
+    Each node is the Jenkins element of ``shear.stick_rate``: the spring k = T/δ_y in series
+    with the Coulomb slider, which is linearised as in ``_response`` but on the slider's own
+    RMS rate, σ² = ``weight`` Σ_l |k/(k + iω_l c)|² |δ̇_l|² (``weight`` = S_F Δf). So the
+    node is a Maxwell element Z(ω) = iωck/(k + iωc), c = T√(2/π)/σ, line by line; δ_y → 0
+    gives back the Coulomb linearisation.
+    """
+    n = sys.num_modes
+    psi, s = sys.psi_shear, sys.layer_spacing
+    limit = sys.shear_weight / s  # the slider's limiting force T per node, N
+    outer = (psi[:, None, :] * psi[None, :, :]).reshape(n * n, -1).T
+
+    def solve(g):
+        return _linalg.solve(base + (jnp.real(g) @ outer + 1j * (jnp.imag(g) @ outer)).reshape(-1, n, n), force)
+
+    g = jnp.zeros((w.shape[0], psi.shape[1]), complex)
+    share = jnp.ones(g.shape)  # |slider rate / slip rate|²: 1 before any shear
+    for _ in range(iterations):
+        rate = s[None] * ((w[:, None] * solve(g)) @ psi)  # slip rate per unit force, up to the factor i
+        sigma = jnp.sqrt(weight * jnp.sum(share * jnp.abs(rate) ** 2, axis=0))
+        c = limit * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
+        split = 1.0 / (1.0 + 1j * w[:, None] * c[None] * sys.stick_length[None] / limit[None])  # k/(k + iωc)
+        share = jnp.abs(split) ** 2
+        g = s[None] ** 2 * 1j * w[:, None] * c[None] * split
+    return solve(g), g
 
 
 def _sphere_displacement(sys, w, xq):
@@ -117,24 +157,31 @@ def linear_response(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=T
     w, xq, shear, psd = _response(sys, freqs, force_rms, band_hz, iterations)
     x = jnp.concatenate([xq, _sphere_displacement(sys, w, xq)], axis=1)
     damping = _matrices(sys)[2]
-    full_shear = jnp.zeros_like(damping).at[:sys.num_modes, :sys.num_modes].set(shear)
-    return _accelerance(sys, w, xq), _power_split(sys, freqs, w, x, full_shear, damping, psd)
+    df = freqs[1] - freqs[0]
+    if sys.stick_length is None:
+        full_shear = jnp.zeros_like(damping).at[:sys.num_modes, :sys.num_modes].set(shear)
+        shear_power = _power(full_shear, w, x, psd * df)
+    else:  # the Maxwell nodes' dissipative part: Re(g/(iω)) = Im(g)/ω per unit modal rate
+        rate = (w[:, None] * xq) @ sys.psi_shear
+        shear_power = psd * df * jnp.sum(jnp.imag(shear) / w[:, None] * jnp.abs(rate) ** 2)
+    return _accelerance(sys, w, xq), _power_split(sys, w, x, shear_power, damping, psd * df)
 
 
 def _accelerance(sys, w, xq):
     return -(w**2) * (xq @ sys.phi_measure).T
 
 
-def _power_split(sys, freqs, w, x, shear, damping, psd):
-    n = sys.num_modes
+def _power(c, w, x, weight):
+    """Mean power (W) of the damping matrix ``c`` over the lines: ``weight`` Σ_l v̄_lᵀ c v_l."""
     v = 1j * w[:, None] * x
-    df = freqs[1] - freqs[0]
+    return weight * jnp.sum(jnp.real(jnp.einsum("li,ij,lj->l", jnp.conj(v), c, v)))
 
-    def power(c):
-        return psd * df * jnp.sum(jnp.real(jnp.einsum("li,ij,lj->l", jnp.conj(v), c, v)))
 
+def _power_split(sys, w, x, shear_power, damping, weight):
+    n = sys.num_modes
     structural = jnp.zeros_like(damping).at[:n, :n].set(jnp.diag(2.0 * sys.zeta * sys.omega))
-    return {"structural": power(structural), "shear": power(shear), "impact": power(damping - structural)}
+    return {"structural": _power(structural, w, x, weight), "shear": shear_power,
+            "impact": _power(damping - structural, w, x, weight)}
 
 
 def linear_damping(sys: ModalSystem, modes=5, resolution_hz=0.5, measurement=0, **kwargs):

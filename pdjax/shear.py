@@ -89,6 +89,30 @@ def shear_traction(slip_rate, force_per_length, rate_smoothing):
     return -force_per_length * smooth_sign(slip_rate, rate_smoothing)
 
 
+#: Exponent N of the stick–slip law (even, so z**N is smooth): Jenkins's sharp yield as N → ∞.
+STICK_EXPONENT = 8
+
+
+def stick_rate(z, slip_rate, stick_length, rate_smoothing):
+    """Rate of the stick–slip element's state z = f/T (f the friction force, T its limit), 1/s.
+
+    A rate-independent Bouc–Wen law, ż = (δ̇ − z^{N−1} max(zδ̇, 0))/δ_y: elastic with
+    stiffness T/δ_y while |z| < 1 or unloading, sliding at f = ±T once loaded to it, so it
+    is a smoothed Jenkins element (spring T/δ_y in series with the Coulomb slider) and pure
+    Coulomb as δ_y → 0. ``slip_rate`` δ̇ (m/s), ``stick_length`` δ_y (m); max(·, 0) is a
+    softplus over ``rate_smoothing`` (m/s), so the dissipation stays ≥ 0. Not stiff:
+    |ż| ≲ |δ̇|/δ_y.
+    """
+    plastic = z ** (STICK_EXPONENT - 1) * softplus(z * slip_rate, rate_smoothing)
+    return (slip_rate - plastic) / stick_length
+
+
+def stick_dissipation(z, slip_rate, force_limit, rate_smoothing):
+    """Power (W) dissipated by the stick–slip element: f δ̇ minus the rate of its stored
+    energy T δ_y z²/2, i.e. T z^N softplus(zδ̇) ≥ 0 (``force_limit`` T, N)."""
+    return force_limit * z**STICK_EXPONENT * softplus(z * slip_rate, rate_smoothing)
+
+
 def loss_factor(energy_per_cycle, strain_energy):
     """Equivalent loss factor η = ΔE / (2π U_max); the modal damping ratio is ζ = η/2."""
     return energy_per_cycle / (2.0 * math.pi * strain_energy)

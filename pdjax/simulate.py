@@ -29,7 +29,14 @@ from pdjax.beam import EMPTY_BEAM_DAMPING, Beam, free_free_shapes
 from pdjax.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, resting_contact, wall_contacts
 from pdjax.packing import ParticleBed, check_bed_in_hole, layer_spacing
 from pdjax.pressure import GRAVITY
-from pdjax.shear import fill_quadrature, relative_slope, shear_force_per_length, shear_traction
+from pdjax.shear import (
+    fill_quadrature,
+    relative_slope,
+    shear_force_per_length,
+    shear_traction,
+    stick_dissipation,
+    stick_rate,
+)
 
 #: Default points of the paper's beam (Fig. 14 is missing; docs/MODEL.md): excitation
 #: 10 mm from one end, measurement points #1–#3, all chosen off the nodes of modes 1–5.
@@ -60,6 +67,9 @@ class ModalSystem(eqx.Module):
     contact_smoothing: Float[Array, ""]
     gravity: Float[Array, ""]
     rigid_modes: int = eqx.field(static=True, default=2)  # leading modes with omega 0 (beam 2, plate 3)
+    #: Stick length δ_y of the inter-layer contacts at each shear node, m (``shear.stick_rate``);
+    #: None: pure Coulomb sliding, the shipped law.
+    stick_length: Float[Array, " n"] | None = None
 
     @property
     def num_modes(self):
@@ -68,6 +78,11 @@ class ModalSystem(eqx.Module):
     @property
     def num_spheres(self):
         return self.sphere_mass.shape[0]
+
+    @property
+    def num_stick(self):
+        """States of the stick–slip shear (one per shear node), 0 for Coulomb shear."""
+        return 0 if self.stick_length is None else self.psi_shear.shape[1]
 
     def elastic_frequencies_hz(self, count):
         """Natural frequencies of the first ``count`` elastic modes (after the ``rigid_modes``
@@ -94,7 +109,7 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
                  excitation_x=EXCITATION_X, measurement_x=MEASUREMENT_X, spheres_per_hole: int = 5,
                  restitution=None, contact_modulus=None, pressure_scale=None, shear_nodes: int = 24,
                  slip_rate_smoothing=SLIP_RATE_SMOOTHING, contact_smoothing=CONTACT_SMOOTHING,
-                 gravity=GRAVITY, calibrated=True):
+                 gravity=GRAVITY, calibrated=True, stick_ratio=None):
     """Assemble the modal model of ``beam`` with ``bed`` in every hole (``None``: empty), or
     with one bed per hole when ``bed`` is a tuple of ``ParticleBed`` (same ``max_layers``).
 
@@ -106,7 +121,9 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     (1 = gravity, eq. 7') — each defaulting to the shipped calibration
     (``pdjax.calibration.load()``), or with ``calibrated=False`` to ``PHYSICAL_CLOSURE``
     (e = 0.6, Hertz modulus of the materials, gravity pressure);
-    ``shear_nodes`` Gauss points per hole; smoothing of slip rate (m/s) and contact (m).
+    ``shear_nodes`` Gauss points per hole; smoothing of slip rate (m/s) and contact (m);
+    ``stick_ratio`` λ: the layers' contacts stick below a slip δ_y = λ s (s the layer
+    spacing; ``shear.stick_rate``, docs/MODEL.md §13), default None: pure Coulomb sliding.
     """
     length = _concrete(beam.length)  # None when the beam is built under tracing (design optimisation)
     length = math.inf if length is None else float(length)
@@ -121,6 +138,8 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     restitution, contact_modulus, pressure_scale = closure_defaults(restitution, contact_modulus, pressure_scale,
                                                                     calibrated)
     pressure_scale = check_range(pressure_scale, "pressure_scale", 0.0)
+    if stick_ratio is not None:
+        stick_ratio = check_range(stick_ratio, "stick_ratio", 0.0, lo_open=True)
     if isinstance(bed, list | tuple):
         bed = tuple(bed)
         if len(bed) != len(beam.section.holes):
@@ -130,7 +149,7 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
             check_bed_in_hole(b, hole)
     return _assemble(beam, bed, num_modes, zeta, _traced(excitation_x), measurement_x, spheres_per_hole,
                      _traced(restitution), _traced(contact_modulus), pressure_scale, shear_nodes,
-                     _traced(slip_rate_smoothing), _traced(contact_smoothing), _traced(gravity))
+                     _traced(slip_rate_smoothing), _traced(contact_smoothing), _traced(gravity), stick_ratio)
 
 
 #: The bed's physical (uncalibrated) closure: e, E_c (None: Hertz value of the materials), scale.
@@ -164,7 +183,8 @@ def _traced(x):
 
 @eqx.filter_jit
 def _assemble(beam, bed, num_modes, zeta, excitation_x, measurement_x, spheres_per_hole, restitution,
-              contact_modulus, pressure_scale, shear_nodes, slip_rate_smoothing, contact_smoothing, gravity):
+              contact_modulus, pressure_scale, shear_nodes, slip_rate_smoothing, contact_smoothing, gravity,
+              stick_ratio=None):
     """The numerical core of ``modal_system``, compiled once per shape (eager op-by-op
     execution of the same code costs ~8 s of small compilations)."""
     length = beam.length
@@ -201,11 +221,13 @@ def _assemble(beam, bed, num_modes, zeta, excitation_x, measurement_x, spheres_p
     def rep(attr):
         return jnp.concatenate([jnp.full((per,), getattr(sp, attr)) for sp in sph])
 
+    spacing = jnp.concatenate(spacing)
     return ModalSystem(
         omega, zeta, phi_force, phi_measure, shapes(positions)[0], jnp.concatenate(psi, axis=1),
-        jnp.concatenate(weight), jnp.concatenate(spacing), jnp.asarray(slip_rate_smoothing, jnp.float64),
+        jnp.concatenate(weight), spacing, jnp.asarray(slip_rate_smoothing, jnp.float64),
         rep("mass"), rep("gap"), rep("stiffness"), jax.vmap(damping_coefficient)(rep("restitution")),
         jnp.asarray(contact_smoothing, jnp.float64), jnp.asarray(gravity, jnp.float64),
+        stick_length=None if stick_ratio is None else stick_ratio * spacing,
     )
 
 
@@ -219,39 +241,51 @@ LEDGER = ("work", "structural", "shear", "impact", "contact")
 
 
 def _split(sys: ModalSystem, y):
-    """Views of the flat state vector [q, q̇, z, ż, ledger]."""
-    n, j = sys.num_modes, sys.num_spheres
-    return y[:n], y[n:2 * n], y[2 * n:2 * n + j], y[2 * n + j:2 * n + 2 * j], y[2 * n + 2 * j:]
+    """Views of the flat state vector [q, q̇, z, ż, s, ledger] (s: the stick–slip states f/T)."""
+    n, j, k = sys.num_modes, sys.num_spheres, sys.num_stick
+    a = 2 * n + 2 * j
+    return y[:n], y[n:2 * n], y[2 * n:2 * n + j], y[2 * n + j:a], y[a:a + k], y[a + k:]
 
 
 def _particle_forces(sys: ModalSystem, y):
-    """The particles' generalised forces on the modes, the wall forces on the spheres, and
-    the ledger's particle terms (shear and impact dissipation, elastic contact power)."""
-    q, qd, z, zd, _ = _split(sys, y)
+    """The particles' generalised forces on the modes, the wall forces on the spheres, the
+    stick–slip states' rates, and the ledger's particle terms (shear and impact dissipation,
+    elastic power of the contacts and of the stick springs)."""
+    q, qd, z, zd, stick, _ = _split(sys, y)
     gamma_dot = qd @ sys.psi_shear
-    traction = -shear_traction(sys.layer_spacing * gamma_dot, sys.shear_weight, sys.slip_rate_smoothing)
+    slip_rate = sys.layer_spacing * gamma_dot
     u = z - q @ sys.phi_spheres
     v = zd - qd @ sys.phi_spheres
     fb, eb, ft, et = _sphere_forces(sys, u, v)
     wall = fb - ft
+    contact = eb @ (-v) + et @ v
+    if sys.stick_length is None:
+        traction = -shear_traction(slip_rate, sys.shear_weight, sys.slip_rate_smoothing)
+        shear, stick_dot = gamma_dot @ traction, stick
+    else:  # stick–slip: the friction force is T z; its spring's power joins the elastic ledger term
+        traction = sys.shear_weight * stick
+        shear = jnp.sum(stick_dissipation(stick, slip_rate, sys.shear_weight / sys.layer_spacing,
+                                          sys.slip_rate_smoothing))
+        contact = contact + gamma_dot @ traction - shear
+        stick_dot = stick_rate(stick, slip_rate, sys.stick_length, sys.slip_rate_smoothing)
     modal = -(sys.psi_shear @ traction) - sys.phi_spheres @ (wall - sys.sphere_mass * sys.gravity)
-    terms = (gamma_dot @ traction, (fb - eb) @ (-v) + (ft - et) @ v, eb @ (-v) + et @ v)
-    return modal, wall, terms
+    terms = (shear, (fb - eb) @ (-v) + (ft - et) @ v, contact)
+    return modal, wall, stick_dot, terms
 
 
 def _rhs(t, y, args):
     sys, force = args
-    q, qd, z, zd, _ = _split(sys, y)
+    q, qd, z, zd, _, _ = _split(sys, y)
     f = force(t)
     # Structural (viscous equivalent of the loss factor at each mode's frequency).
     damp = 2.0 * sys.zeta * sys.omega * qd
     acc = -damp - sys.omega**2 * q + sys.phi_force * f
     # Shear friction between particle layers and the equivalent spheres' wall forces.
-    modal, wall, (shear, impact, contact) = _particle_forces(sys, y)
+    modal, wall, stick_dot, (shear, impact, contact) = _particle_forces(sys, y)
     acc = acc + modal
     zdd = wall / sys.sphere_mass - sys.gravity
     ledger = jnp.stack([f * (sys.phi_force @ qd), qd @ damp, shear, impact, contact])
-    return jnp.concatenate([qd, acc, zd, zdd, ledger])
+    return jnp.concatenate([qd, acc, zd, zdd, stick_dot, ledger])
 
 
 class Response(eqx.Module):
@@ -290,7 +324,8 @@ class Response(eqx.Module):
 def initial_state(sys: ModalSystem):
     """Beam at rest, spheres resting on their gravity-loaded contacts, ledger empty."""
     n = sys.num_modes
-    return jnp.concatenate([jnp.zeros(2 * n), -sys.static_penetration(), jnp.zeros(sys.num_spheres + len(LEDGER))])
+    return jnp.concatenate([jnp.zeros(2 * n), -sys.static_penetration(),
+                            jnp.zeros(sys.num_spheres + sys.num_stick + len(LEDGER))])
 
 
 def default_max_steps(sys: ModalSystem, duration):
@@ -339,9 +374,9 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
     y0 = initial_state(sys)
 
     def observe(t, y, args):
-        q, qd, z, zd, lg = _split(sys, y)
+        q, qd, z, zd, _, lg = _split(sys, y)
         dy = _rhs(t, y, args)
-        qdd, power = _split(sys, dy)[1], _split(sys, dy)[4]
+        qdd, power = _split(sys, dy)[1], _split(sys, dy)[5]
         u = z - q @ sys.phi_spheres
         stored = (0.5 * jnp.sum(qd**2) + 0.5 * jnp.sum(sys.omega**2 * q**2) + 0.5 * jnp.sum(sys.sphere_mass * zd**2)
                   + jnp.sum(sys.sphere_mass * sys.gravity * (u + sys.static_penetration())) + lg[4])
