@@ -8,7 +8,9 @@ by its linearisation at the experiment's level (docs/MODEL.md, "Linearised route
   contact): exact for small motion, wrong once the wall's acceleration exceeds g;
 * Coulomb shear between layers: statistical linearisation under Gaussian random slip,
   traction = T·sign(δ̇) ≈ T √(2/π) δ̇/σ_δ̇, with σ_δ̇ the RMS slip rate of the random
-  response at that node, found by fixed-point iteration (it depends on the damping).
+  response at that node, found by fixed-point iteration (it depends on the damping);
+  with ``ModalSystem.stick_length`` (layers that stick below a slip δ_y) each node is a
+  Maxwell element instead (``_stick_response``).
 
 The FRF is then the solution of (K − ω²M + iωC) x = F at every line, differentiable in
 every parameter and ~100× cheaper than a simulation. Damping follows from
@@ -62,7 +64,8 @@ def condensed(sys: ModalSystem, w):
 
 def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
     """Lines ω (rad/s), modal displacement per unit force x_q (lines, modes), the shear's
-    converged equivalent damping (modes × modes) and the force PSD (N²/Hz).
+    converged equivalent damping (modes × modes; with sticking layers the nodes' impedance
+    of ``_stick_response`` instead) and the force PSD (N²/Hz).
 
     The spheres are condensed out exactly (their block of K − ω²M + iωC is diagonal and
     they carry no force): each acts on the modes as the apparent mass
@@ -163,7 +166,7 @@ def linear_response(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=T
         shear_power = _power(full_shear, w, x, psd * df)
     else:  # the Maxwell nodes' dissipative part: Re(g/(iω)) = Im(g)/ω per unit modal rate
         rate = (w[:, None] * xq) @ sys.psi_shear
-        shear_power = psd * df * jnp.sum(jnp.imag(shear) / w[:, None] * jnp.abs(rate) ** 2)
+        shear_power = psd * df * jnp.sum(jnp.imag(shear) / jnp.where(w > 0, w, 1.0)[:, None] * jnp.abs(rate) ** 2)
     return _accelerance(sys, w, xq), _power_split(sys, w, x, shear_power, damping, psd * df)
 
 

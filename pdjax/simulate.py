@@ -10,9 +10,12 @@ equivalent spheres' heights z_j (in the frame of the suspended beam, gravity g):
 
 ψ_k = φ_k' − (mean of φ_k' over the fill) is the modal relative slope at the shear
 quadrature nodes x_n, T_n the friction force per length of the hole the node belongs to.
-The support reaction of the suspension balances the spheres' static weight. Five energy
-states are integrated with the motion: work input, structural, shear and impact
-dissipation, and elastic contact energy, so the ledger closes to integration accuracy.
+With ``stick_length`` set (``modal_system(..., stick_ratio=λ)``) the tanh is z_n instead,
+the state of a stick–slip element per node (``shear.stick_rate``), integrated with the
+motion. The support reaction of the suspension balances the spheres' static weight. Five
+energy states are integrated with the motion: work input, structural, shear and impact
+dissipation, and elastic energy (contacts, stick springs), so the ledger closes to
+integration accuracy.
 """
 
 import math
