@@ -264,7 +264,7 @@ def _particle_forces(sys: ModalSystem, y):
     contact = eb @ (-v) + et @ v
     if sys.stick_length is None:
         traction = -shear_traction(slip_rate, sys.shear_weight, sys.slip_rate_smoothing)
-        shear, stick_dot = gamma_dot @ traction, stick
+        shear, stick_dot = gamma_dot @ traction, stick  # no stick states: stick is empty
     else:  # stick–slip: the friction force is T z; its spring's power joins the elastic ledger term
         traction = sys.shear_weight * stick
         shear = jnp.sum(stick_dissipation(stick, slip_rate, sys.shear_weight / sys.layer_spacing,

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import pdjax  # noqa: F401  (float64)
+from pdjax._validate import PdjaxInputError
 from pdjax.beam import paper_beam
 from pdjax.excitation import BandLimitedRandom
 from pdjax.linear import linear_frf, linear_response
@@ -117,3 +118,8 @@ def test_time_domain_ledger_closes_with_sticking_layers():
     assert np.all(np.isfinite(residual)) and np.max(np.abs(residual)) < 5e-3
     assert np.all(np.asarray(r.power["shear"]) >= -1e-12 * float(jnp.max(jnp.abs(r.power["work"]))))
     assert float(r.ledger["shear"][-1]) > 0.0
+
+
+def test_bad_stick_ratio_is_a_clear_error():
+    with pytest.raises(PdjaxInputError, match=r"stick_ratio = -1 is outside the allowed range \(0, inf\)"):
+        _system(-1.0)
