@@ -14,7 +14,7 @@ import pdjax  # noqa: F401  (float64)
 from pdjax._validate import PdjaxInputError
 from pdjax.beam import paper_beam
 from pdjax.excitation import BandLimitedRandom
-from pdjax.linear import linear_frf, linear_response
+from pdjax.linear import _response, linear_frf, linear_response
 from pdjax.material import TUNGSTEN_CARBIDE
 from pdjax.packing import ParticleBed
 from pdjax.shear import stick_dissipation, stick_rate
@@ -103,8 +103,6 @@ def test_linearised_shear_power_balances_the_input():
     coulomb = jax.jit(lambda s: linear_response(s, freqs, iterations=4))(_system(None))[1]
     assert float(power["shear"]) < float(coulomb["shear"])  # sticking layers dissipate less
     # input: S_F Δf Σ Re(F̄ v) with v the excitation point's velocity per unit force
-    from pdjax.linear import _response
-
     w, xq, _, psd = _response(sys, freqs, 0.5, 6400.0, 4)
     drive = jnp.real(1j * w * (xq @ sys.phi_force))
     total = psd * 1.0 * float(jnp.sum(drive))
