@@ -27,8 +27,7 @@ from pdjax import calibration, paper
 from pdjax.beam import paper_beam
 from pdjax.linear import linear_damping
 from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.simulate import modal_system
+from pdjax.packing import ParticleBed, layer_spacing
 
 jax.config.update("jax_enable_x64", True)
 SETTINGS = calibration.SETTINGS
@@ -60,7 +59,7 @@ def main():
             bed = ParticleBed(TUNGSTEN_CARBIDE, d, p)
             ratio = jnp.exp(theta[3])
             if args.scaling == "constant":  # δ_y fixed: λ = δ_y / s of this bed
-                ratio = ratio / modal_system(beam, bed, num_modes=1, spheres_per_hole=1).layer_spacing[0]
+                ratio = ratio / layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
             sys = c.system(beam, bed, stick_ratio=ratio)
             return linear_damping(sys, resolution_hz=SETTINGS["resolution_hz"], bands=bands,
                                   iterations=SETTINGS["iterations"], force_rms=SETTINGS["force_rms_n"],

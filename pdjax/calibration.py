@@ -94,6 +94,12 @@ def _configs(keys):
     return (jnp.array([k[0] * 1e-3 for k in keys]), jnp.array([float(k[1]) for k in keys]))
 
 
+def _data(keys, measured=None):
+    """(diameters m, packings, measured ζ) of ``keys`` from ``measured`` (default Table 4)."""
+    table = paper.table4("experiment") if measured is None else measured
+    return (*_configs(keys), jnp.array([table[k] for k in keys]))
+
+
 def _bands(beam):
     return mode_bands(modal_system(beam, None, num_modes=SETTINGS["num_modes"]).elastic_frequencies_hz(5))
 
@@ -161,9 +167,7 @@ def laplace_covariance(theta, keys, measured=None):
     """Residuals r, their Jacobian J = ∂r/∂θ (``jacfwd``) and the Laplace (Gauss–Newton)
     covariance σ²(JᵀJ)⁻¹ of the unconstrained parameters ``theta`` fitted to ``keys``
     (σ² = Σr²/(values − parameters)); ``measured`` as in ``calibrate``."""
-    table = paper.table4("experiment") if measured is None else measured
-    data = (*_configs(keys), jnp.array([table[k] for k in keys]))
-    r, jac = _paper_fit_functions()[2](theta, data)
+    r, jac = _paper_fit_functions()[2](theta, _data(keys, measured))
     dof = max(r.size - theta.size, 1)
     return r, jac, jnp.sum(r**2) / dof * jnp.linalg.inv(jac.T @ jac)
 
@@ -210,7 +214,7 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
     if missing:
         raise ValueError(f"keys {missing} have no measured values (withheld or unknown); "
                          f"allowed: {sorted(table)}")
-    data = (*_configs(keys), jnp.array([table[k] for k in keys]))
+    data = _data(keys, table)
     optimiser, step, _, loss = _paper_fit_functions()
     theta = to_unconstrained(default_start() if start is None else start)
     state = optimiser.init(theta)

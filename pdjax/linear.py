@@ -45,6 +45,14 @@ def _matrices(sys: ModalSystem):
     return mass, stiffness, damping
 
 
+def _modal_sum(shapes, weights):
+    """Σ_j s_kj a_lj s_mj, (lines, modes, modes), for real ``shapes`` (modes, j) and complex
+    ``weights`` (lines, j), as two real (lines × j) @ (j × modes²) products."""
+    n = shapes.shape[0]
+    outer = (shapes[:, None, :] * shapes[None, :, :]).reshape(n * n, -1).T
+    return (jnp.real(weights) @ outer + 1j * (jnp.imag(weights) @ outer)).reshape(-1, n, n)
+
+
 def condensed(sys: ModalSystem, w):
     """The shear-free, structural-damping-free dynamic stiffness over the modes at the lines
     ``w`` (rad/s), with the spheres condensed out, (lines, modes, modes), and the modal force
@@ -55,10 +63,7 @@ def condensed(sys: ModalSystem, w):
     m = sys.sphere_mass
     d = k[None] - w[:, None] ** 2 * m[None] + 1j * w[:, None] * c[None]  # (lines, spheres)
     apparent = -(w[:, None] ** 2) * m[None] * (k[None] + 1j * w[:, None] * c[None]) / d
-    # Σ_j φ_kj a_j φ_mj as two real products over the spheres: (lines, modes, modes)
-    outer = (phi[:, None, :] * phi[None, :, :]).reshape(n * n, -1).T
-    coupled = (jnp.real(apparent) @ outer + 1j * (jnp.imag(apparent) @ outer)).reshape(-1, n, n)
-    base = coupled + (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None])
+    base = _modal_sum(phi, apparent) + (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None])
     return base, jnp.broadcast_to(sys.phi_force.astype(complex), (w.shape[0], n))
 
 
@@ -109,13 +114,11 @@ def _stick_response(sys, w, base, force, weight, iterations):
     node is a Maxwell element Z(ω) = iωck/(k + iωc), c = T√(2/π)/σ, line by line; δ_y → 0
     gives back the Coulomb linearisation.
     """
-    n = sys.num_modes
     psi, s = sys.psi_shear, sys.layer_spacing
     limit = sys.shear_weight / s  # the slider's limiting force T per node, N
-    outer = (psi[:, None, :] * psi[None, :, :]).reshape(n * n, -1).T
 
     def solve(g):
-        return _linalg.solve(base + (jnp.real(g) @ outer + 1j * (jnp.imag(g) @ outer)).reshape(-1, n, n), force)
+        return _linalg.solve(base + _modal_sum(psi, g), force)
 
     g = jnp.zeros((w.shape[0], psi.shape[1]), complex)
     share = jnp.ones(g.shape)  # |slider rate / slip rate|²: 1 before any shear
