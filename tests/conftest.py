@@ -3,6 +3,7 @@
 Importing pdjax first switches JAX to float64, which every tolerance below relies on.
 """
 
+import json
 import os
 
 import jax
@@ -19,6 +20,22 @@ os.environ.setdefault("PDJAX_NO_CACHE", "1")
 HOLE_DIAMETER = 6e-3
 HOLE_RADIUS = 0.5 * HOLE_DIAMETER
 BEAM_LENGTH = 0.5
+
+
+def run_study(config_text, tmp_path, capsys):
+    """``pdjax optimise`` on ``config_text`` in ``tmp_path``, quietly: checks it exits 0,
+    reports its improvement factor and writes every output file; **returns** (out folder,
+    result.json record)."""
+    from pdjax.cli import main
+
+    config = tmp_path / "tiny.toml"
+    config.write_text(config_text)
+    out = tmp_path / "out"
+    assert main(["optimise", "--config", str(config), "--out", str(out), "--quiet"]) == 0
+    assert "improvement factor" in capsys.readouterr().out
+    for name in ("result.json", "result.csv", "convergence.png", "design.png", "checkpoint.npz"):
+        assert (out / name).stat().st_size > 0
+    return out, json.loads((out / "result.json").read_text())
 
 
 def central_difference(f, x, step):

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import run_study
 
 from pdjax import design
 from pdjax.beam import paper_beam
@@ -206,17 +207,9 @@ def test_cli_study_writes_every_output_with_constraint_margins(tmp_path, capsys)
     """``pdjax optimise`` end to end at one step: result.json/csv carry the design, the
     objective, every constraint with its margin, ζ per mode and the paper's configurations."""
     import csv
-    import json
 
-    config = tmp_path / "tiny.toml"
-    config.write_text("materials = ['tungsten_carbide']\nsteps = 1\nstarts = 1\nshear_nodes = 2\n"
-                      "time_domain = false\n")
-    out = tmp_path / "out"
-    assert main(["optimise", "--config", str(config), "--out", str(out), "--quiet"]) == 0
-    assert "improvement factor" in capsys.readouterr().out
-    for name in ("result.json", "result.csv", "convergence.png", "design.png", "checkpoint.npz"):
-        assert (out / name).stat().st_size > 0
-    record = json.loads((out / "result.json").read_text())
+    out, record = run_study("materials = ['tungsten_carbide']\nsteps = 1\nstarts = 1\nshear_nodes = 2\n"
+                            "time_domain = false\n", tmp_path, capsys)
     best = record["optimum"]
     assert record["all_constraints_satisfied"] and all(c["margin"] >= 0 for c in best["constraints"])
     assert best["particle_mass_kg"] <= record["paper_best"]["particle_mass_kg"]  # equal or lower mass

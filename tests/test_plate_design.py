@@ -15,11 +15,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import run_study
 from jax.flatten_util import ravel_pytree
 
 from pdjax import design
 from pdjax import plate_design as pd
-from pdjax.cli import main
 from pdjax.material import TUNGSTEN_CARBIDE
 from pdjax.packing import ParticleBed
 from pdjax.plate_system import particle_mass, plate_system
@@ -188,18 +188,9 @@ def test_time_domain_check_agrees_with_the_linearised_route(problem, objective):
 def test_cli_plate_study_writes_every_output_with_constraint_margins(tmp_path, capsys):
     """``pdjax optimise`` on a plate configuration end to end (tiny model, one step): the
     result files, every constraint satisfied with its margin, the paper's arrangements."""
-    import json
-
-    config = tmp_path / "tiny.toml"
-    config.write_text('structure = "plate"\nmaterials = ["tungsten_carbide"]\nsteps = 1\nstarts = 1\n'
-                      + "".join(f"{k} = {v}\n" for k, v in SMALL.items() if k != "iterations")  # not a key
-                      + "time_domain = false\n")
-    out = tmp_path / "out"
-    assert main(["optimise", "--config", str(config), "--out", str(out), "--quiet"]) == 0
-    assert "improvement factor" in capsys.readouterr().out
-    for name in ("result.json", "result.csv", "convergence.png", "design.png", "checkpoint.npz"):
-        assert (out / name).stat().st_size > 0
-    record = json.loads((out / "result.json").read_text())
+    _, record = run_study('structure = "plate"\nmaterials = ["tungsten_carbide"]\nsteps = 1\nstarts = 1\n'
+                          + "".join(f"{k} = {v}\n" for k, v in SMALL.items() if k != "iterations")  # not a key
+                          + "time_domain = false\n", tmp_path, capsys)
     best = record["optimum"]
     assert record["structure"] == "plate" and record["all_constraints_satisfied"]
     assert all(c["margin"] >= 0 for c in best["constraints"])

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import central_difference
 
 import pdjax  # noqa: F401  (float64)
 from pdjax._validate import PdjaxInputError
@@ -88,8 +89,7 @@ def test_stick_ratio_gradient_matches_finite_differences():
 
     x = math.log(4.5e-6)
     g = float(jax.jit(jax.grad(peak))(x))
-    h = 1e-4
-    fd = (float(peak(x + h)) - float(peak(x - h))) / (2 * h)
+    fd = central_difference(peak, x, 1e-4)
     assert abs(g) > 1e-3  # the fitted λ sits where the response depends on it
     assert g == pytest.approx(fd, rel=2e-3)
 
@@ -98,9 +98,10 @@ def test_linearised_shear_power_balances_the_input():
     """Mean input power of the random force equals the three mechanisms' dissipation."""
     sys = _system(4.5e-6)
     freqs = jnp.arange(5.0, 2600.0, 1.0)
-    _, power = jax.jit(lambda s: linear_response(s, freqs, iterations=4))(sys)
+    response = jax.jit(lambda s: linear_response(s, freqs, iterations=4))
+    _, power = response(sys)
     assert float(power["shear"]) > 0.0
-    coulomb = jax.jit(lambda s: linear_response(s, freqs, iterations=4))(_system(None))[1]
+    coulomb = response(_system(None))[1]
     assert float(power["shear"]) < float(coulomb["shear"])  # sticking layers dissipate less
     # input: S_F Δf Σ Re(F̄ v) with v the excitation point's velocity per unit force
     w, xq, _, psd = _response(sys, freqs, 0.5, 6400.0, 4)
