@@ -72,7 +72,7 @@ def machine():
             "devices": [str(d) for d in jax.devices()]}
 
 
-def _timed(fn, *args, repeat=3):
+def _timed(fn, *args, repeat=7):
     """Median wall time of ``repeat`` calls of an already-compiled ``fn`` (and its last result)."""
     times, out = [], None
     for _ in range(repeat):
@@ -98,12 +98,20 @@ def numpy_system(system):
         "sphere_mass", "sphere_stiffness", "sphere_alpha", "gravity")}
 
 
-def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, vectorised=False, condensed=False):
-    """``pdjax.linear.linear_frf`` as a straightforward NumPy port: the full (modes +
-    spheres) matrices, ``numpy.linalg.solve`` line by line (``vectorised``: one batched
-    call over the lines), the same fixed point (slip-rate variance from the modal Gram
-    matrix, as pdjax); ``condensed``: on pdjax's condensed (modes × modes) system instead,
-    line by line (or batched with ``vectorised``). Accelerance (points, lines)."""
+#: The NumPy ports (``numpy_linear_frf``'s ``method``); the target is against the fastest of
+#: the first three, the straightforward ones.
+PORTS = ("loop", "vectorised", "condensed_loop", "condensed_vectorised", "spectral")
+
+
+def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, method="loop"):
+    """``pdjax.linear.linear_frf`` ported to NumPy, with the same fixed point (slip-rate
+    variance from the modal Gram matrix, as pdjax). ``method`` solves the lines: "loop", the
+    full (modes + spheres) system with ``numpy.linalg.solve`` line by line (the straightforward
+    port); "vectorised", one batched call over the lines; "condensed_loop" and
+    "condensed_vectorised", pdjax's condensed (modes × modes) systems, the latter as pdjax does
+    (one batched LU per pass); "spectral", an algorithm pdjax does not use (docs/MODEL.md §16):
+    the rigid motions split off, then one eigen-decomposition of the uncondensed system per
+    pass and the lines as partial fractions. Accelerance (points, lines)."""
     n, j = s["omega"].size, s["sphere_mass"].size
     m, k, alpha, g = s["sphere_mass"], s["sphere_stiffness"], s["sphere_alpha"], float(s["gravity"])
     delta = (m * g / k) ** (2.0 / 3.0)
@@ -128,11 +136,29 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, vectorised=False,
     apparent = -(w[:, None] ** 2) * m[None] * g / (g - w[:, None] ** 2 * m[None])
     modal_k = np.diag(s["omega"] ** 2)
     modal_c = np.diag(2.0 * s["zeta"] * s["omega"])
+    rigid = int(np.sum(s["omega"] == 0.0))
+    null = np.concatenate([np.eye(n)[:, :rigid], phi[:rigid].T])
+
+    def spectral(c):  # the rigid motions split off, then one eigen-expansion for every line
+        keep = np.eye(n + j)[:, rigid:]
+        mn = mass @ null
+        q = keep - null @ np.linalg.solve(null.T @ mn, mn.T @ keep)
+        size = n + j - rigid
+        minv = np.linalg.inv(q.T @ mass @ q)
+        state = np.block([[np.zeros((size, size)), np.eye(size)],
+                          [-minv @ keep.T @ stiffness @ keep, -minv @ keep.T @ c @ keep]])
+        lam, v = np.linalg.eig(state)
+        coef = np.linalg.solve(v, np.concatenate([np.zeros(size), minv @ q.T @ force]))
+        beta = (coef[None] / (1j * w[:, None] - lam[None])) @ v[:size].T
+        alpha_ = -np.linalg.solve(null.T @ mn, null.T @ force) / w[:, None] ** 2
+        return alpha_ @ null.T + beta @ q.T
 
     def solve(c):
-        if condensed:  # c's modal block minus the spheres' contact damping (folded into `apparent`)
+        if method == "spectral":
+            return spectral(c)
+        if method.startswith("condensed"):  # c's modal block minus the spheres' contact damping (in `apparent`)
             c_modal = modal_c + (c - damping)[:n, :n]
-            if vectorised:
+            if method == "condensed_vectorised":
                 a = (modal_k[None] - w[:, None, None] ** 2 * np.eye(n) + np.einsum("kj,lj,mj->lkm", phi, apparent, phi)
                      + 1j * w[:, None, None] * c_modal[None])
                 x = np.linalg.solve(a, np.broadcast_to(force[:n], (w.size, n))[..., None])[..., 0]
@@ -142,7 +168,7 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, vectorised=False,
                 a = modal_k - wi**2 * np.eye(n) + (phi * apparent[i]) @ phi.T + 1j * wi * c_modal
                 x[i] = np.linalg.solve(a, force[:n])
             return np.concatenate([x, np.zeros((w.size, j))], axis=1)
-        if vectorised:
+        if method == "vectorised":
             a = stiffness[None] - w[:, None, None] ** 2 * mass[None] + 1j * w[:, None, None] * c[None]
             return np.linalg.solve(a, np.broadcast_to(force, (w.size, n + j))[..., None])[..., 0]
         x = np.empty((w.size, n + j), complex)
@@ -181,12 +207,12 @@ def numpy_half_power_fit(freqs, frf, f_lo, f_hi, level=0.5):
     return (f_n, math.sqrt(zeta2)) if 0 < zeta2 < 1 and f_lo <= f_n <= f_hi else (math.nan, math.nan)
 
 
-def numpy_predict(arrays, problem, vectorised=False, condensed=False):
+def numpy_predict(arrays, problem, method="loop"):
     """ζ (3 points, 5 modes) of one design through the NumPy port, from its system's arrays
     (``numpy_system``: assembled by pdjax, as data, outside the timing)."""
     st = calibration.SETTINGS
     freqs = np.asarray(problem.freqs)
-    frf = numpy_linear_frf(arrays, freqs, st["force_rms_n"], st["band_hz"], st["iterations"], vectorised, condensed)
+    frf = numpy_linear_frf(arrays, freqs, st["force_rms_n"], st["band_hz"], st["iterations"], method)
     return np.array([[numpy_half_power_fit(freqs, frf[m], a, b)[1] for a, b in zip(*problem.bands)]
                      for m in range(frf.shape[0])])
 
@@ -206,7 +232,7 @@ def bench_sweep(closure, problem):
     d = jnp.array([k[0] * 1e-3 for k in scale.TABLE4_KEYS])
     p = jnp.array([k[1] for k in scale.TABLE4_KEYS])
     compile_s, fn = _compile(lambda c, d, p: scale._batched(c, problem, d, p), closure, d, p)
-    run_s, z = _timed(fn, closure, d, p, repeat=2)
+    run_s, z = _timed(fn, closure, d, p, repeat=5)
     return {"definition": "9 (diameter, packing) configurations of Table 4 x 3 measurement points = 27 "
                           "predictions of zeta modes 1-5 (one linearised solve per configuration gives all 3 "
                           "points), one jit(vmap)",
@@ -278,25 +304,24 @@ def bench_numpy(closure, problem, sweep, single, quick):
     out = {"designs": [list(k) for k in keys]}
     arrays = {k: numpy_system(closure.system(problem.beam, ParticleBed(TUNGSTEN_CARBIDE, k[0] * 1e-3, k[1])))
               for k in keys}
-    for label, vectorised, condensed in (("loop", False, False), ("vectorised", True, False),
-                                         ("condensed_loop", False, True), ("condensed_vectorised", True, True)):
+    for label in PORTS:
         start = time.perf_counter()
-        ref = {k: numpy_predict(arrays[k], problem, vectorised, condensed) for k in keys}
+        ref = {k: numpy_predict(arrays[k], problem, label) for k in keys}
         per = (time.perf_counter() - start) / len(keys)
         diff = max(float(np.max(np.abs(ref[k] - ours[k]))) for k in keys)
         rel = max(float(np.max(np.abs(ref[k] - ours[k]) / np.maximum(np.abs(ref[k]), 1e-300))) for k in keys)
         out[label] = {"s_per_design": per, "max_abs_diff_zeta": diff, "max_rel_diff_zeta": rel,
                       "ratio_vs_pdjax_single": per / single["run_s"],
                       "ratio_vs_pdjax_sweep": per / (sweep["run_s"] / sweep["configurations"])}
-    ports = ("loop", "vectorised", "condensed_loop")
-    out["best_straightforward"] = min(ports, key=lambda k: out[k]["s_per_design"])
+    out["best_straightforward"] = min(PORTS[:3], key=lambda k: out[k]["s_per_design"])
     out["note"] = ("NumPy ports: 'loop' solves the full (modes+spheres) system line by line with numpy.linalg.solve "
                    "(the straightforward port); 'vectorised' makes one batched numpy.linalg.solve call per pass; "
-                   "'condensed_loop' loops over lines on pdjax's condensed (modes x modes) system. The target ratio "
+                   "'condensed_loop' loops over lines on the condensed (modes x modes) system. The target ratio "
                    "is against the fastest of these three ('best_straightforward'). 'condensed_vectorised' (pdjax's "
-                   "algorithm, one batched numpy.linalg.solve of the 8x8 systems per pass) is reported, not a target. "
-                   "Both include the half-power fits, not the system assembly (done by pdjax beforehand, as "
-                   "data); pdjax's times include its assembly.")
+                   "algorithm: one batched numpy.linalg.solve of the condensed 8x8 systems per pass) and 'spectral' "
+                   "(an eigen-expansion pdjax does not use: one eigen-decomposition per pass, docs/MODEL.md sec. 16) "
+                   "are reported, not targets. All include the half-power fits, not the system assembly (done by "
+                   "pdjax beforehand, as data); pdjax's times include its assembly.")
     out["load_average"] = load_average()
     return out
 
@@ -421,7 +446,7 @@ def markdown(record):
     row(f"sweep gradient peak temp memory, plain / checkpoint ({m['configurations']} configs)",
         f"{m['plain']['temp_bytes'] / 2**20:.1f} / {m['checkpoint']['temp_bytes'] / 2**20:.1f} MiB "
         f"(run {m['plain']['run_s']:.2f} / {m['checkpoint']['run_s']:.2f} s)", "memory")
-    for label in ("loop", "vectorised", "condensed_loop", "condensed_vectorised"):
+    for label in PORTS:
         v = n[label]
         row(f"NumPy {label}: s per design, ratio vs pdjax single / sweep",
             f"{v['s_per_design']:.3f} s, {v['ratio_vs_pdjax_single']:.1f}x / {v['ratio_vs_pdjax_sweep']:.1f}x "

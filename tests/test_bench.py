@@ -13,12 +13,13 @@ import pytest
 
 from pdjax import cache
 from pdjax._validate import check_range, traced_checks
+from pdjax.bench import PORTS
 from pdjax.cli import main
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SECTIONS = {"single": {"compile_s", "run_s"}, "sweep": {"configurations", "predictions", "compile_s", "run_s"},
             "gradient": {"forward_s", "gradient_s", "ratio"}, "memory": {"plain", "checkpoint"},
-            "numpy": {"loop", "vectorised", "condensed_loop", "condensed_vectorised", "best_straightforward"},
+            "numpy": {*PORTS, "best_straightforward"},
             "time_domain": set(), "scaling": {"rows"}}
 
 
@@ -102,9 +103,9 @@ def test_bench_quick_writes_the_documented_json(tmp_path, capsys):
     for section in ("single", "sweep", "gradient", "memory", "numpy", "time_domain"):
         assert len(record["results"][section]["load_average"]) == 3
     assert record["results"]["sweep"]["predictions"] == 27
-    for port in ("loop", "vectorised", "condensed_loop", "condensed_vectorised"):  # the ports give the same numbers
+    for port in PORTS:  # the ports give the same numbers
         assert record["results"]["numpy"][port]["max_abs_diff_zeta"] < 1e-9, port
-    assert record["results"]["numpy"]["best_straightforward"] in ("loop", "vectorised", "condensed_loop")
+    assert record["results"]["numpy"]["best_straightforward"] in PORTS[:3]
     assert "numpy_port_over_pdjax_single" in record["targets"]
     assert [r["designs"] for r in record["results"]["scaling"]["rows"]] == [1, 8]
     assert all(r["finite"] for r in record["results"]["scaling"]["rows"])
