@@ -8,16 +8,21 @@ pressure, so λ is size-free), and the linearised route makes each node a Maxwel
 (``pdjax.linear``). This script fits (E_c, e, pressure scale, λ) — or one δ_y for every
 size, ``--scaling constant`` — to the visible Table-4 values through the linearised route
 with optax L-BFGS and prints the steps, the score per size and the predictions (about 2 min
-on 2 cores):
+on 2 cores). ``--spread M`` adds a fifth parameter (session 5, MODEL.md §13): each equivalent
+sphere is split into M of equal mass whose absorber frequencies spread log-uniformly over
+e^{±σ} (σ fitted, or fixed by ``--sigma``); ``--shear coulomb`` drops λ (the shipped Coulomb
+shear):
 
     EQX_ON_ERROR=nan python optimise/explore_stick_shear.py [--keys all|0.5] [--scaling size|constant]
-                                                             [--without D_MM,THETA]
+                                                             [--without D_MM,THETA] [--spread M [--sigma S]]
+                                                             [--shear stick|coulomb]
 """
 
 import argparse
 import math
 import time
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -33,12 +38,32 @@ jax.config.update("jax_enable_x64", True)
 SETTINGS = calibration.SETTINGS
 
 
+def spread(sys, count, sigma):
+    """``sys`` with each sphere split into ``count`` of equal mass at the same place whose
+    linearised absorber frequencies are e^{σt}, t evenly spaced on [−1, 1], times the
+    original's (Hertz stiffness ×r³ for frequency ×r at the same preload per mass)."""
+    ratio = jnp.exp(sigma * jnp.linspace(-1.0, 1.0, count))
+
+    def rep(a):
+        return jnp.repeat(a, count, axis=-1)
+
+    return eqx.tree_at(lambda s: (s.phi_spheres, s.sphere_mass, s.sphere_gap, s.sphere_stiffness, s.sphere_alpha),
+                       sys, (rep(sys.phi_spheres), rep(sys.sphere_mass) / count, rep(sys.sphere_gap),
+                             rep(sys.sphere_stiffness) / count * jnp.tile(ratio**3, sys.num_spheres),
+                             rep(sys.sphere_alpha)))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--keys", choices=("all", "0.5"), default="all", help="configurations fitted")
     parser.add_argument("--scaling", choices=("size", "constant"), default="size",
                         help="δ_y = λ·s (Mindlin, default) or one δ_y for every size")
     parser.add_argument("--max-steps", type=int, default=25)
+    parser.add_argument("--spread", type=int, default=0, metavar="M",
+                        help="split each sphere into M with a fitted log-spread σ of absorber frequencies")
+    parser.add_argument("--sigma", type=float, default=None,
+                        help="with --spread: fix σ at this value instead of fitting it")
+    parser.add_argument("--shear", choices=("stick", "coulomb"), default="stick")
     parser.add_argument("--without", metavar="D_MM,THETA", default=None,
                         help="leave this configuration out of the fit and print its prediction")
     args = parser.parse_args()
@@ -57,10 +82,15 @@ def main():
 
         def one(d, p):
             bed = ParticleBed(TUNGSTEN_CARBIDE, d, p)
-            ratio = jnp.exp(theta[3])
-            if args.scaling == "constant":  # δ_y fixed: λ = δ_y / s of this bed
-                ratio = ratio / layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
-            sys = c.system(beam, bed, stick_ratio=ratio)
+            if args.shear == "stick":
+                ratio = jnp.exp(theta[3])
+                if args.scaling == "constant":  # δ_y fixed: λ = δ_y / s of this bed
+                    ratio = ratio / layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
+                sys = c.system(beam, bed, stick_ratio=ratio)
+            else:
+                sys = c.system(beam, bed)
+            if args.spread:
+                sys = spread(sys, args.spread, args.sigma if args.sigma is not None else jnp.exp(theta[-1]))
             return linear_damping(sys, resolution_hz=SETTINGS["resolution_hz"], bands=bands,
                                   iterations=SETTINGS["iterations"], force_rms=SETTINGS["force_rms_n"],
                                   band_hz=SETTINGS["band_hz"])[1]
@@ -76,7 +106,11 @@ def main():
     shipped = calibration.load()
     start = calibration.Closure(shipped.contact_modulus, shipped.restitution, jnp.asarray(10.0))
     stick = 4.0e-6 if args.scaling == "size" else 1.6e-9
-    theta = jnp.concatenate([calibration.to_unconstrained(start), jnp.array([math.log(stick)])])
+    if args.shear == "coulomb":
+        start = shipped
+    fit_sigma = bool(args.spread) and args.sigma is None
+    extra = ([math.log(stick)] if args.shear == "stick" else []) + ([math.log(0.5)] if fit_sigma else [])
+    theta = jnp.concatenate([calibration.to_unconstrained(start), jnp.array(extra)])
     optimiser = optax.lbfgs()
     value_and_grad = optax.value_and_grad_from_state(loss)
 
@@ -92,7 +126,9 @@ def main():
         c = calibration.from_unconstrained(theta[:3])
         print(f"step {i + 1:2d}  loss {float(value):.5f}  E_c {float(c.contact_modulus):.3e} Pa  "
               f"e {float(c.restitution):.3f}  pressure scale {float(c.pressure_scale):.2f}  "
-              f"{'λ' if args.scaling == 'size' else 'δ_y (m)'} {math.exp(float(theta[3])):.3e}  "
+              + (f"{'λ' if args.scaling == 'size' else 'δ_y (m)'} {math.exp(float(theta[3])):.3e}  "
+                 if args.shear == "stick" else "")
+              + (f"σ {math.exp(float(theta[-1])):.3f}  " if fit_sigma else "") +
               f"{time.time() - clock:.0f} s", flush=True)
         if previous - float(value) < 1e-7:
             break
