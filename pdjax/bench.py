@@ -150,8 +150,8 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, method="loop"):
         lam, v = np.linalg.eig(state)
         coef = np.linalg.solve(v, np.concatenate([np.zeros(size), minv @ q.T @ force]))
         beta = (coef[None] / (1j * w[:, None] - lam[None])) @ v[:size].T
-        alpha_ = -np.linalg.solve(null.T @ mn, null.T @ force) / w[:, None] ** 2
-        return alpha_ @ null.T + beta @ q.T
+        rigid_part = -np.linalg.solve(null.T @ mn, null.T @ force) / w[:, None] ** 2
+        return rigid_part @ null.T + beta @ q.T
 
     def solve(c):
         if method == "spectral":
@@ -235,7 +235,7 @@ def bench_sweep(closure, problem):
     run_s, z = _timed(fn, closure, d, p, repeat=5)
     return {"definition": "9 (diameter, packing) configurations of Table 4 x 3 measurement points = 27 "
                           "predictions of zeta modes 1-5 (one linearised solve per configuration gives all 3 "
-                          "points), one jit(vmap)",
+                          "points), one jit(lax.map)",
             "configurations": len(scale.TABLE4_KEYS), "predictions": 3 * len(scale.TABLE4_KEYS),
             "compile_s": compile_s, "run_s": run_s, "zeta": np.asarray(z).tolist(), "load_average": load_average()}
 
