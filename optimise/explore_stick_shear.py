@@ -104,10 +104,11 @@ def main():
     # Start in the basin the 0.5 mm rows pick (pressure scale ~10); from the shipped
     # closure's 0.58 the joint fit stops in a poorer minimum (loss 0.0461, docs/MODEL.md §13).
     shipped = calibration.load()
-    start = calibration.Closure(shipped.contact_modulus, shipped.restitution, jnp.asarray(10.0))
-    stick = 4.0e-6 if args.scaling == "size" else 1.6e-9
-    if args.shear == "coulomb":
+    if args.shear == "stick":
+        start = calibration.Closure(shipped.contact_modulus, shipped.restitution, jnp.asarray(10.0))
+    else:
         start = shipped
+    stick = 4.0e-6 if args.scaling == "size" else 1.6e-9
     fit_sigma = bool(args.spread) and args.sigma is None
     extra = ([math.log(stick)] if args.shear == "stick" else []) + ([math.log(0.5)] if fit_sigma else [])
     theta = jnp.concatenate([calibration.to_unconstrained(start), jnp.array(extra)])

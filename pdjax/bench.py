@@ -136,22 +136,24 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, method="loop"):
     apparent = -(w[:, None] ** 2) * m[None] * g / (g - w[:, None] ** 2 * m[None])
     modal_k = np.diag(s["omega"] ** 2)
     modal_c = np.diag(2.0 * s["zeta"] * s["omega"])
+    # the spectral port: the rigid motions N split off on the M-orthogonal complement Q, whose
+    # parts that do not depend on the pass's damping are formed once
     rigid = int(np.sum(s["omega"] == 0.0))
     null = np.concatenate([np.eye(n)[:, :rigid], phi[:rigid].T])
+    keep = np.eye(n + j)[:, rigid:]
+    mn = mass @ null
+    q = keep - null @ np.linalg.solve(null.T @ mn, mn.T @ keep)
+    size = n + j - rigid
+    minv = np.linalg.inv(q.T @ mass @ q)
+    rigid_part = -np.linalg.solve(null.T @ mn, null.T @ force) / w[:, None] ** 2 @ null.T
+    load = np.concatenate([np.zeros(size), minv @ q.T @ force])
 
-    def spectral(c):  # the rigid motions split off, then one eigen-expansion for every line
-        keep = np.eye(n + j)[:, rigid:]
-        mn = mass @ null
-        q = keep - null @ np.linalg.solve(null.T @ mn, mn.T @ keep)
-        size = n + j - rigid
-        minv = np.linalg.inv(q.T @ mass @ q)
+    def spectral(c):  # one eigen-expansion of the complement for every line
         state = np.block([[np.zeros((size, size)), np.eye(size)],
                           [-minv @ keep.T @ stiffness @ keep, -minv @ keep.T @ c @ keep]])
         lam, v = np.linalg.eig(state)
-        coef = np.linalg.solve(v, np.concatenate([np.zeros(size), minv @ q.T @ force]))
-        beta = (coef[None] / (1j * w[:, None] - lam[None])) @ v[:size].T
-        rigid_part = -np.linalg.solve(null.T @ mn, null.T @ force) / w[:, None] ** 2
-        return rigid_part @ null.T + beta @ q.T
+        beta = (np.linalg.solve(v, load)[None] / (1j * w[:, None] - lam[None])) @ v[:size].T
+        return rigid_part + beta @ q.T
 
     def solve(c):
         if method == "spectral":
