@@ -55,16 +55,14 @@ def _modal_sum(shapes, weights):
 
 def condensed(sys: ModalSystem, w):
     """The shear-free, structural-damping-free dynamic stiffness over the modes at the lines
-    ``w`` (rad/s), with the spheres condensed out, (lines, modes, modes), and the modal force
-    per unit excitation force, (lines, modes). See ``_response``."""
+    ``w`` (rad/s), with the spheres condensed out, (lines, modes, modes). See ``_response``."""
     n = sys.num_modes
     _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
     phi = sys.phi_spheres
     m = sys.sphere_mass
     d = k[None] - w[:, None] ** 2 * m[None] + 1j * w[:, None] * c[None]  # (lines, spheres)
     apparent = -(w[:, None] ** 2) * m[None] * (k[None] + 1j * w[:, None] * c[None]) / d
-    base = _modal_sum(phi, apparent) + (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None])
-    return base, jnp.broadcast_to(sys.phi_force.astype(complex), (w.shape[0], n))
+    return _modal_sum(phi, apparent) + (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None])
 
 
 def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
@@ -84,7 +82,8 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
     w = 2.0 * math.pi * jnp.asarray(freqs)
     df = freqs[1] - freqs[0]
     psd = force_rms**2 / band_hz
-    base, force = condensed(sys, w)
+    base = condensed(sys, w)
+    force = jnp.broadcast_to(sys.phi_force.astype(complex), (w.shape[0], sys.num_modes))
     structural = jnp.diag(2.0 * sys.zeta * sys.omega)
     if sys.stick_length is not None:
         base = base + 1j * w[:, None, None] * structural[None]
