@@ -11,11 +11,13 @@ with optax L-BFGS and prints the steps, the score per size and the predictions (
 on 2 cores). ``--spread M`` adds a fifth parameter (session 5, MODEL.md §13): each equivalent
 sphere is split into M of equal mass whose absorber frequencies spread log-uniformly over
 e^{±σ} (σ fitted, or fixed by ``--sigma``); ``--shear coulomb`` drops λ (the shipped Coulomb
-shear):
+shear); ``--loss absolute`` fits the metric itself (mean |log10 error|) and ``--loss minimax``
+the larger of the two sizes' metrics over the paper's (session 6, MODEL.md §13):
 
     EQX_ON_ERROR=nan python optimise/explore_stick_shear.py [--keys all|0.5] [--scaling size|constant]
                                                              [--without D_MM,THETA] [--spread M [--sigma S]]
                                                              [--shear stick|coulomb]
+                                                             [--loss squared|absolute|minimax]
 """
 
 import argparse
@@ -64,9 +66,14 @@ def main():
     parser.add_argument("--sigma", type=float, default=None,
                         help="with --spread: fix σ at this value instead of fitting it")
     parser.add_argument("--shear", choices=("stick", "coulomb"), default="stick")
+    parser.add_argument("--loss", choices=("squared", "absolute", "minimax"), default="squared",
+                        help="mean squared log10 error (default), mean |log10 error| (the metric), or the "
+                             "larger of the two sizes' metrics over the paper's (0.200, 0.095), both smoothed")
     parser.add_argument("--without", metavar="D_MM,THETA", default=None,
                         help="leave this configuration out of the fit and print its prediction")
     args = parser.parse_args()
+    if args.loss == "minimax" and args.keys != "all":
+        parser.error("--loss minimax compares both sizes: use it with --keys all")
     beam = paper_beam()
     bands = calibration._bands(beam)
     table = paper.table4("experiment")
@@ -97,9 +104,19 @@ def main():
 
         return jax.vmap(one)(diameters, packings)
 
+    paper_score = jnp.array([0.200 if k[0] == 0.1 else 0.095 for k in keys])
+    small = jnp.array([k[0] == 0.1 for k in keys])
+
     def loss(theta):
         r = jnp.log10(jnp.clip(predict(theta), 1e-5, 0.5)) - jnp.log10(measured)
-        return jnp.sum(weight[:, None] * r**2) / (5.0 * jnp.sum(weight))
+        if args.loss == "squared":
+            return jnp.sum(weight[:, None] * r**2) / (5.0 * jnp.sum(weight))
+        a = jnp.sum(jnp.sqrt(r**2 + 1e-4) - 1e-2, axis=1) / 5.0  # smooth |r|, mean over modes
+        if args.loss == "absolute":
+            return jnp.sum(weight * a) / jnp.sum(weight)
+        ratio = jnp.stack([jnp.sum(jnp.where(m, weight * a / paper_score, 0.0)) / jnp.sum(jnp.where(m, weight, 0.0))
+                           for m in (small, ~small)])
+        return 0.02 * jax.nn.logsumexp(ratio / 0.02)  # smooth max of the two sizes' metric / paper's
 
     # Start in the basin the 0.5 mm rows pick (pressure scale ~10); from the shipped
     # closure's 0.58 the joint fit stops in a poorer minimum (loss 0.0461, docs/MODEL.md §13).
