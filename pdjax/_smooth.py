@@ -15,17 +15,11 @@ def safe_sqrt(x):
     return jnp.where(positive, jnp.sqrt(x_safe), 0.0)
 
 
-#: Powers computed by square roots: exact, and on CPU several times cheaper than ``pow``
-#: (the contact law's δ̃^{1/4} was ~15 % of the time-domain right-hand side).
-_ROOTS = {0.5: jnp.sqrt, 0.25: lambda x: jnp.sqrt(jnp.sqrt(x))}
-
-
 def safe_pow(x, p):
     """``max(x, 0) ** p`` for p > 0, with a finite derivative at 0 (zero for p >= 1)."""
     positive = x > 0
     x_safe = jnp.where(positive, x, 1.0)
-    root = _ROOTS.get(p) if isinstance(p, float) else None
-    return jnp.where(positive, x_safe**p if root is None else root(x_safe), 0.0)
+    return jnp.where(positive, x_safe**p, 0.0)
 
 
 def softplus(x, width):

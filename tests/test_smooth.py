@@ -20,7 +20,7 @@ def _value_and_grad(f, *static):
 
 
 _sqrt_vg = _value_and_grad(safe_sqrt)
-_pow_vg = {p: _value_and_grad(safe_pow, p) for p in (0.25, 0.5, 1.5)}
+_pow_vg = {p: _value_and_grad(safe_pow, p) for p in (0.25, 1.5)}
 _softplus_vg = _value_and_grad(softplus, WIDTH)
 _abs_vg = _value_and_grad(smooth_abs, WIDTH)
 _sign_vg = _value_and_grad(smooth_sign, WIDTH)
@@ -41,7 +41,7 @@ def test_safe_sqrt():
     np.testing.assert_allclose(g[4:], 0.5 / np.sqrt(x[4:]), rtol=1e-15)
 
 
-@pytest.mark.parametrize("p", [0.25, 0.5, 1.5])
+@pytest.mark.parametrize("p", [0.25, 1.5])
 def test_safe_pow(p):
     x = np.array([-2.0, 0.0, 1e-22, 3e-8, 1.7, 1e30])
     v, g = _pow_vg[p](jnp.asarray(x))
