@@ -12,6 +12,10 @@ and a chain of solves never overlaps) and the plain LU otherwise; ``lstsq3`` (th
 half-power fit's three columns) is always plain. Derivatives: ``solve`` goes through
 ``lax.custom_linear_solve`` (implicit differentiation; the factors are not differentiated,
 as in ``jnp.linalg.solve``), ``lstsq3`` through its arithmetic.
+
+``dynamic_solve`` (the last section) replaces the LU per line by one eigen-decomposition of
+the uncondensed system for every line; its LAPACK calls (``geev``, the small inverses, the
+fallback LU) form one chain, so they never overlap either.
 """
 
 import jax
@@ -100,3 +104,95 @@ def lstsq3(basis, y):
     x1 = (c[1] - r[1, 2] * x2) / r[1, 1]
     x0 = (c[0] - r[0, 1] * x1 - r[0, 2] * x2) / r[0, 0]
     return jnp.stack([x0, x1, x2])
+
+
+# ---------------------------------------------------------------- eigen-expansion of a pass
+
+#: Above this condition estimate ‖V‖‖V⁻¹‖ of the eigenvectors ``dynamic_solve`` falls back to
+#: the LU per line: near a coalescence of eigenvalues (a critically damped sphere, a Jordan
+#: block) the expansion loses accuracy, relative error ≈ 2e-19 κ on the paper's beam, O(1) at
+#: an exact Jordan block; κ is 1e5–5e6 away from critical damping (docs/MODEL.md §16).
+SPECTRAL_CONDITION_LIMIT = 1e10
+
+
+def spectral_ready():
+    """Whether ``dynamic_solve`` may use the eigen-expansion: ``eig`` exists on CPU only, and
+    with several devices concurrent LAPACK calls can wedge (above)."""
+    return jax.default_backend() == "cpu" and jax.local_device_count() == 1
+
+
+def rigid_split(mass, null):
+    """The damping-independent part of ``spectral_factor``: (q, m_inv, rigid) for the
+    symmetric positive definite ``mass`` (N, N) and the rigid-body motions ``null`` (N, r),
+    whose leading r×r block is the identity.
+
+    x = Nα + Qβ with Q (N, N − r) the M-orthogonal complement of N: every coordinate but the
+    r leading ones, minus its M-projection on N. Where K N = C N = 0, Nᵀ(K + iωC − ω²M) =
+    −ω²NᵀM, so α = −(NᵀMN)⁻¹Nᵀb/ω² (``rigid`` = −N(NᵀMN)⁻¹Nᵀ) and β solves the reduced
+    system of ``spectral_factor``, which has no zero eigenvalue. ``m_inv`` = (QᵀMQ)⁻¹."""
+    size, r = null.shape
+    keep = jnp.eye(size)[:, r:]
+    mn = mass @ null
+    gram_inv = jnp.linalg.inv(null.T @ mn) if r else jnp.zeros((0, 0))
+    q = keep - null @ (gram_inv @ (mn.T @ keep))
+    return q, jnp.linalg.inv(q.T @ mass @ q), -null @ gram_inv @ null.T
+
+
+def spectral_factor(split, stiffness, damping):
+    """The eigen-expansion of (K + iωC − ω²M)⁻¹ for ``rigid_split``'s ``split`` of M:
+    **returns** ((λ, into, out, rigid), κ) with x_l = out diag(1/(iω_l − λ)) into b_l +
+    rigid b_l/ω_l², and κ = ‖V‖‖V⁻¹‖.
+
+    The reduced system (K_r + iωC_r − ω²M_r)β = Qᵀb (K_r = QᵀKQ, …) in first-order form
+    S = [[0, I], [−M_r⁻¹K_r, −M_r⁻¹C_r]] = V diag(λ) V⁻¹ gives
+    β = [I 0] V diag(1/(iω − λ)) V⁻¹ [0; M_r⁻¹Qᵀb].
+    """
+    q, m_inv, rigid = split
+    m = q.shape[1]
+    state = jnp.block([[jnp.zeros((m, m)), jnp.eye(m)], [-m_inv @ (q.T @ stiffness @ q), -m_inv @ (q.T @ damping @ q)]])
+    lam, v = jnp.linalg.eig(state)
+    v_inv = jnp.linalg.inv(v)
+    kappa = jnp.linalg.norm(v) * jnp.linalg.norm(v_inv)
+    return (lam, v_inv[:, m:] @ (m_inv @ q.T), q @ v[:m], rigid), kappa
+
+
+def spectral_apply(factor, w, b):
+    """x_l on the leading n coordinates for loads ``b`` (lines, n) on them (the others
+    unloaded), at ``w`` (lines,) rad/s, all nonzero: ``spectral_factor``'s expansion, in real
+    arithmetic."""
+    lam, into, out, rigid = factor
+    n = b.shape[-1]
+    re, im = -jnp.real(lam)[None], w[:, None] - jnp.imag(lam)[None]  # iω − λ
+    den = re * re + im * im
+    coef = b @ into[:, :n].T
+    cr, ci = jnp.real(coef), jnp.imag(coef)
+    pr, pi = (re * cr + im * ci) / den, (re * ci - im * cr) / den
+    outr, outi = jnp.real(out[:n]).T, jnp.imag(out[:n]).T
+    return (pr @ outr - pi @ outi) + 1j * (pr @ outi + pi @ outr) + (b @ rigid[:n, :n].T) / w[:, None] ** 2
+
+
+def dynamic_solve(matrices, b, stiffness, damping, split, w):
+    """x with a[l] x[l] = b[l] for the lines' complex-symmetric dynamic stiffness
+    a = ``matrices()`` (lines, n, n): the uncondensed system (K + iω_l C − ω_l² M) condensed
+    onto its leading n coordinates (unloaded elsewhere), ``split`` = ``rigid_split(M, null)``
+    with K and C vanishing on ``null``, at ``w`` (lines,) rad/s; differentiable in a and b.
+
+    One eigen-decomposition of (M, K, C) for every line (``spectral_factor``, not
+    differentiated: the derivative is implicit, through ``lax.custom_linear_solve`` with a),
+    or ``solve``'s LU per line where the eigenvectors are ill-conditioned. a is formed only
+    where it is used (the derivative, the fallback): forming it for every pass cost a third
+    of the expansion's gain. Under ``vmap`` both branches run (``lax.cond`` becomes a
+    select): prefer ``lax.map``."""
+    factor, kappa = spectral_factor(*jax.lax.stop_gradient((split, stiffness, damping)))
+
+    def matvec(x):
+        return jnp.einsum("bij,bj->bi", matrices(), x)
+
+    def expanded():
+        return jax.lax.custom_linear_solve(matvec, b, lambda _, r: spectral_apply(factor, w, r), symmetric=True)
+
+    def fallback():  # after the eigen-decomposition: two LAPACK calls never overlap (above)
+        a, _ = jax.lax.optimization_barrier((matrices(), kappa))
+        return solve(a, b)
+
+    return jax.lax.cond(kappa < SPECTRAL_CONDITION_LIMIT, expanded, fallback)

@@ -72,8 +72,12 @@ def machine():
             "devices": [str(d) for d in jax.devices()]}
 
 
-def _timed(fn, *args, repeat=7):
-    """Median wall time of ``repeat`` calls of an already-compiled ``fn`` (and its last result)."""
+def _timed(fn, *args, repeat=7, warmup=3):
+    """Median wall time of ``repeat`` calls of an already-compiled ``fn`` (and its last result),
+    after ``warmup`` untimed calls (XLA's first calls of a computation allocate its buffers:
+    one design's first few calls ran ×1.5 slower than the steady state)."""
+    for _ in range(warmup):
+        jax.block_until_ready(fn(*args))
     times, out = [], None
     for _ in range(repeat):
         start = time.perf_counter()
@@ -109,7 +113,8 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, method="loop"):
     full (modes + spheres) system with ``numpy.linalg.solve`` line by line (the straightforward
     port); "vectorised", one batched call over the lines; "condensed_loop" and
     "condensed_vectorised", pdjax's condensed (modes × modes) systems, the latter as pdjax does
-    (one batched LU per pass); "spectral", an algorithm pdjax does not use (docs/MODEL.md §16):
+    (one batched LU per pass, pdjax's gradient route); "spectral", pdjax's prediction route
+    (``scale.predict_one``, docs/MODEL.md §16):
     the rigid motions split off, then one eigen-decomposition of the uncondensed system per
     pass and the lines as partial fractions. Accelerance (points, lines)."""
     n, j = s["omega"].size, s["sphere_mass"].size
@@ -243,10 +248,12 @@ def bench_sweep(closure, problem):
 
 
 def _objective(problem):
-    """Design objective: Σ over modes of log ζ at point #1, of (diameter, Θ, closure)."""
+    """Design objective: Σ over modes of log ζ at point #1, of (diameter, Θ, closure), on the
+    LU route that design optimisation differentiates (``pdjax.design``): the eigen-expansion's
+    gradient is no cheaper (docs/MODEL.md §16)."""
 
     def f(x, closure):
-        return jnp.sum(jnp.log(scale.predict_one(closure, problem, x[0], x[1])[0]))
+        return jnp.sum(jnp.log(scale.predict_one(closure, problem, x[0], x[1], spectral=False)[0]))
 
     return f
 
@@ -257,14 +264,18 @@ def bench_gradient(closure, problem, repeat=7):
     x = jnp.asarray(DESIGN)
     _, fwd = _compile(f, x, closure)
     compile_s, grad = _compile(jax.value_and_grad(f, argnums=(0, 1)), x, closure)
+    for fn in (fwd, grad):  # warm-up
+        for _ in range(3):
+            jax.block_until_ready(fn(x, closure))
     fwd_times, grad_times = [], []
     for _ in range(repeat):
-        t, value = _timed(fwd, x, closure, repeat=1)
+        t, value = _timed(fwd, x, closure, repeat=1, warmup=0)
         fwd_times.append(t)
-        t, (value2, (gx, gc)) = _timed(grad, x, closure, repeat=1)
+        t, (value2, (gx, gc)) = _timed(grad, x, closure, repeat=1, warmup=0)
         grad_times.append(t)
     fwd_s, grad_s = statistics.median(fwd_times), statistics.median(grad_times)
-    return {"objective": "sum over modes 1-5 of log zeta at point #1, d/d(diameter, packing, closure)",
+    return {"objective": "sum over modes 1-5 of log zeta at point #1, d/d(diameter, packing, closure), on the "
+                         "LU route design optimisation uses",
             "forward_s": fwd_s, "gradient_compile_s": compile_s, "gradient_s": grad_s, "ratio": grad_s / fwd_s,
             "value": float(value), "d_diameter": float(gx[0]), "d_packing": float(gx[1]),
             "d_closure": {n: float(getattr(gc, n)) for n in calibration.NAMES}, "load_average": load_average()}
@@ -279,7 +290,7 @@ def bench_memory(closure, problem, quick):
     p = jnp.array([k[1] for k in keys])
 
     def total(closure, checkpoint):
-        one = functools.partial(scale.predict_one, closure, problem)
+        one = functools.partial(scale.predict_one, closure, problem, spectral=False)  # the gradient route
 
         def per_config(dp):
             return jnp.sum(jnp.log(one(dp[0], dp[1])))
@@ -291,7 +302,7 @@ def bench_memory(closure, problem, quick):
     for label, flag in (("plain", False), ("checkpoint", True)):
         compile_s, fn = _compile(jax.grad(lambda c, flag=flag: total(c, flag)), closure)
         stats = fn.memory_analysis()
-        run_s, _ = _timed(fn, closure, repeat=1)
+        run_s, _ = _timed(fn, closure, repeat=1, warmup=0)
         out[label] = {"temp_bytes": int(stats.temp_size_in_bytes), "compile_s": compile_s, "run_s": run_s}
     forward = jax.jit(lambda c: total(c, False)).lower(closure).compile()
     out["forward_temp_bytes"] = int(forward.memory_analysis().temp_size_in_bytes)
@@ -320,10 +331,10 @@ def bench_numpy(closure, problem, sweep, single, quick):
                    "(the straightforward port); 'vectorised' makes one batched numpy.linalg.solve call per pass; "
                    "'condensed_loop' loops over lines on the condensed (modes x modes) system. The target ratio "
                    "is against the fastest of these three ('best_straightforward'). 'condensed_vectorised' (pdjax's "
-                   "algorithm: one batched numpy.linalg.solve of the condensed 8x8 systems per pass) and 'spectral' "
-                   "(an eigen-expansion pdjax does not use: one eigen-decomposition per pass, docs/MODEL.md sec. 16) "
-                   "are reported, not targets. All include the half-power fits, not the system assembly (done by "
-                   "pdjax beforehand, as data); pdjax's times include its assembly.")
+                   "LU route, used for gradients: one batched numpy.linalg.solve of the condensed 8x8 systems per "
+                   "pass) and 'spectral' (pdjax's prediction route since session 6: one eigen-decomposition per "
+                   "pass, docs/MODEL.md sec. 16) are reported, not targets. All include the half-power fits, not "
+                   "the system assembly (done by pdjax beforehand, as data); pdjax's times include its assembly.")
     out["load_average"] = load_average()
     return out
 

@@ -19,6 +19,7 @@ every parameter and ~100× cheaper than a simulation. Damping follows from
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 from pdjax import _linalg
@@ -45,6 +46,15 @@ def _matrices(sys: ModalSystem):
     return mass, stiffness, damping
 
 
+def rigid_motions(sys: ModalSystem):
+    """Basis (modes + spheres, rigid modes) of the rigid-body motions of structure and spheres
+    together: rigid mode r with every sphere following the wall, z_j = φ_rj. They are the
+    common null space of the stiffness and damping of ``_matrices`` (the shear's slopes
+    vanish on rigid modes)."""
+    r = sys.rigid_modes
+    return jnp.concatenate([jnp.eye(sys.num_modes)[:, :r], sys.phi_spheres[:r].T])
+
+
 def _modal_sum(shapes, weights):
     """Σ_j s_kj a_lj s_mj, (lines, modes, modes), for real ``shapes`` (modes, j) and complex
     ``weights`` (lines, j), as two real (lines × j) @ (j × modes²) products."""
@@ -65,7 +75,7 @@ def condensed(sys: ModalSystem, w):
     return _modal_sum(phi, apparent) + (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None])
 
 
-def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
+def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spectral=False):
     """Lines ω (rad/s), modal displacement per unit force x_q (lines, modes), the shear's
     converged equivalent damping (modes × modes; with sticking layers the nodes' impedance
     of ``_stick_response`` instead) and the force PSD (N²/Hz).
@@ -74,11 +84,14 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
     they carry no force): each acts on the modes as the apparent mass
     −ω² m g/(k − ω²m + iωc), g = k + iωc, so every line solves a (modes × modes) system
     instead of a (modes + spheres)² one (~10× faster, equal to ~1e-13). The lines' systems
-    are solved by ``_linalg.solve``. The slip-rate variance at node n, Σ_l |ψ_nᵀ v_l|²,
+    are solved by ``_linalg.solve``, or with ``spectral`` (Coulomb shear, one CPU device) by
+    one eigen-expansion of the uncondensed system per pass (``_linalg.dynamic_solve``: ~1.8×
+    faster for one design, same FRF to ~1e-12; its gradient is not cheaper, docs/MODEL.md §16).
+    The slip-rate variance at node n, Σ_l |ψ_nᵀ v_l|²,
     is ψ_nᵀ Re(Σ_l v̄_l v_lᵀ) ψ_n: one (modes × modes) Gram matrix per pass instead of
     the rates at every node and line.
     """
-    psi = sys.psi_shear
+    psi, n = sys.psi_shear, sys.num_modes
     w = 2.0 * math.pi * jnp.asarray(freqs)
     df = freqs[1] - freqs[0]
     psd = force_rms**2 / band_hz
@@ -89,8 +102,18 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations):
         base = base + 1j * w[:, None, None] * structural[None]
         return (w, *_stick_response(sys, w, base, force, psd * df, iterations), psd)
 
-    def solve(c_modal):  # pdjax._linalg: LAPACK-free when several devices could wedge its thread pool
-        return _linalg.solve(base + 1j * w[:, None, None] * c_modal[None], force)
+    spectral = spectral and _linalg.spectral_ready()
+    if spectral:  # one eigen-expansion of the uncondensed system per pass
+        mass, stiffness, damping = _matrices(sys)
+        split = _linalg.rigid_split(*jax.lax.stop_gradient((mass, rigid_motions(sys))))
+
+    def solve(c_modal):
+        def matrices():
+            return base + 1j * w[:, None, None] * c_modal[None]
+
+        if not spectral:  # pdjax._linalg: LAPACK-free when several devices could wedge its thread pool
+            return _linalg.solve(matrices(), force)
+        return _linalg.dynamic_solve(matrices, force, stiffness, damping.at[:n, :n].add(c_modal - structural), split, w)
 
     shear = jnp.zeros((sys.num_modes,) * 2)
     for _ in range(iterations if psi.shape[1] else 0):
@@ -139,14 +162,16 @@ def _sphere_displacement(sys, w, xq):
     return g * (xq @ sys.phi_spheres) / d
 
 
-def linear_frf(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
+def linear_frf(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6,
+               spectral=False):
     """Accelerance at the measurement points, (m/s²)/N, shape (points, lines).
 
     **Arguments:** ``freqs`` evenly spaced lines (Hz) covering the band where the response
     lives (they are also the quadrature of the slip-rate variance); ``force_rms`` N over
-    0–``band_hz`` Hz (white); ``iterations`` of the shear linearisation's fixed point.
+    0–``band_hz`` Hz (white); ``iterations`` of the shear linearisation's fixed point;
+    ``spectral`` (static) solves the lines by eigen-expansion (``_response``).
     """
-    w, xq, *_ = _response(sys, freqs, force_rms, band_hz, iterations)
+    w, xq, *_ = _response(sys, freqs, force_rms, band_hz, iterations, spectral)
     return _accelerance(sys, w, xq)
 
 

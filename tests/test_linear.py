@@ -64,3 +64,82 @@ def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(b
     np.testing.assert_allclose(out[[0, 2, 4]], z[[0, 2, 4]], rtol=5e-3)  # 1 Hz lines
     g = np.asarray(jax.jit(jax.grad(lambda z: zeta(z)[0]))(z))
     assert np.isfinite(g).all() and abs(g[0] - 1) < 5e-3
+
+
+def _small_bed_system(beam):
+    return modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 0.9), num_modes=4, spheres_per_hole=2,
+                        shear_nodes=8, pressure_scale=5.0)
+
+
+def test_rigid_motions_are_the_common_null_space(beam):
+    """The eigen-expansion splits off the rigid motions of structure and spheres together;
+    that is exact only if they carry no stiffness, damping or shear (``rigid_motions``)."""
+    from pdjax.linear import _matrices, rigid_motions
+
+    sys = _small_bed_system(beam)
+    mass, stiffness, damping = _matrices(sys)
+    null = rigid_motions(sys)
+    assert null.shape == (sys.num_modes + sys.num_spheres, sys.rigid_modes)
+    for matrix in (stiffness, damping):
+        assert float(jnp.max(jnp.abs(matrix @ null))) < 1e-12 * float(jnp.max(jnp.abs(matrix)))
+    assert float(jnp.max(jnp.abs(sys.psi_shear[:sys.rigid_modes]))) < 1e-12 * float(jnp.max(jnp.abs(sys.psi_shear)))
+
+
+def test_spectral_route_equals_the_lu_route_with_its_gradient(beam):
+    """One eigen-expansion per pass (``spectral=True``, ``_linalg.dynamic_solve``) gives the
+    FRF of an LU per line, and the same damping ratios and gradient (checked against central
+    differences)."""
+    sys = _small_bed_system(beam)
+    f = jnp.arange(150.0, 3000.0, 1.0)
+    frf, frf_lu = linear_frf(sys, f, spectral=True), linear_frf(sys, f)
+    assert float(jnp.max(jnp.abs(frf - frf_lu) / jnp.abs(frf_lu))) < 1e-10
+    bands = mode_bands(np.asarray(modal_system(beam, None, num_modes=4).omega)[2:6] / (2 * math.pi))
+
+    def zeta3(diameter, spectral):
+        sys = modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, 0.9), num_modes=4, spheres_per_hole=2,
+                           shear_nodes=8, pressure_scale=5.0)
+        return linear_damping(sys, modes=4, resolution_hz=1.0, bands=bands, spectral=spectral)[1][2]
+
+    fn = jax.jit(zeta3, static_argnums=1)
+    d, h = 0.3e-3, 1e-7
+    np.testing.assert_allclose(float(fn(d, True)), float(fn(d, False)), rtol=1e-10)
+    g, g_lu = (float(jax.jit(jax.grad(zeta3), static_argnums=1)(d, s)) for s in (True, False))
+    fd = (fn(d + h, True) - fn(d - h, True)) / (2 * h)
+    assert abs(g / g_lu - 1) < 1e-8 and abs(g / fd - 1) < 1e-4, (g, g_lu, fd)
+
+
+def test_spectral_solve_falls_back_at_critical_damping():
+    """A free mass joined to a second one by a critically damped spring–dashpot: the
+    relative motion's eigenvalues coalesce (a Jordan block), the eigenvector condition
+    estimate exceeds ``SPECTRAL_CONDITION_LIMIT`` and the expansion alone is inaccurate;
+    ``dynamic_solve`` falls back to the LU there, and matches it off critical damping, with
+    its gradient."""
+    from pdjax import _linalg
+
+    m1, m2, k = 2.0, 0.5, 4.0e6
+    mass = jnp.diag(jnp.array([m1, m2]))
+    unit = jnp.array([[1.0, -1.0], [-1.0, 1.0]])
+    split = _linalg.rigid_split(mass, jnp.ones((2, 1)))
+    w = 2 * math.pi * jnp.linspace(10.0, 2000.0, 200)
+    b = jnp.ones((w.shape[0], 1), complex)
+    critical = 2.0 * math.sqrt(k * m1 * m2 / (m1 + m2))
+
+    def condensed(c):  # the first mass's dynamic stiffness, the second condensed out
+        g = k + 1j * w * c
+        return (g - w**2 * m1 - g**2 / (g - w**2 * m2))[:, None, None]
+
+    def exact(c):
+        return _linalg.solve(condensed(c), b)
+
+    def solve(c):
+        return _linalg.dynamic_solve(lambda: condensed(c), b, k * unit, c * unit, split, w)
+
+    for c, ill in ((critical, True), (0.3 * critical, False)):
+        factor, kappa = _linalg.spectral_factor(split, k * unit, c * unit)
+        assert (float(kappa) > _linalg.SPECTRAL_CONDITION_LIMIT) == ill, (c, kappa)
+        error = float(jnp.max(jnp.abs(_linalg.spectral_apply(factor, w, b) / exact(c) - 1)))
+        assert (error > 1e-9) == ill, error  # the expansion alone: inaccurate only at the coalescence
+        np.testing.assert_allclose(jax.jit(solve)(c), exact(c), rtol=1e-9)
+        g = jax.grad(lambda c: jnp.sum(jnp.abs(solve(c)) ** 2))(c)
+        g_exact = jax.grad(lambda c: jnp.sum(jnp.abs(exact(c)) ** 2))(c)
+        np.testing.assert_allclose(float(g), float(g_exact), rtol=1e-7)
