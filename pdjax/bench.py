@@ -141,17 +141,17 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, method="loop"):
     apparent = -(w[:, None] ** 2) * m[None] * g / (g - w[:, None] ** 2 * m[None])
     modal_k = np.diag(s["omega"] ** 2)
     modal_c = np.diag(2.0 * s["zeta"] * s["omega"])
-    # the spectral port: the rigid motions N split off on the M-orthogonal complement Q, whose
-    # parts that do not depend on the pass's damping are formed once
-    rigid = int(np.sum(s["omega"] == 0.0))
-    null = np.concatenate([np.eye(n)[:, :rigid], phi[:rigid].T])
-    keep = np.eye(n + j)[:, rigid:]
-    mn = mass @ null
-    q = keep - null @ np.linalg.solve(null.T @ mn, mn.T @ keep)
-    size = n + j - rigid
-    minv = np.linalg.inv(q.T @ mass @ q)
-    rigid_part = -np.linalg.solve(null.T @ mn, null.T @ force) / w[:, None] ** 2 @ null.T
-    load = np.concatenate([np.zeros(size), minv @ q.T @ force])
+    if method == "spectral":  # the rigid motions N split off on the M-orthogonal complement Q,
+        # whose parts that do not depend on the pass's damping are formed once
+        rigid = int(np.sum(s["omega"] == 0.0))
+        null = np.concatenate([np.eye(n)[:, :rigid], phi[:rigid].T])
+        keep = np.eye(n + j)[:, rigid:]
+        mn = mass @ null
+        q = keep - null @ np.linalg.solve(null.T @ mn, mn.T @ keep)
+        size = n + j - rigid
+        minv = np.linalg.inv(q.T @ mass @ q)
+        rigid_part = -np.linalg.solve(null.T @ mn, null.T @ force) / w[:, None] ** 2 @ null.T
+        load = np.concatenate([np.zeros(size), minv @ q.T @ force])
 
     def spectral(c):  # one eigen-expansion of the complement for every line
         state = np.block([[np.zeros((size, size)), np.eye(size)],
@@ -264,9 +264,8 @@ def bench_gradient(closure, problem, repeat=7):
     x = jnp.asarray(DESIGN)
     _, fwd = _compile(f, x, closure)
     compile_s, grad = _compile(jax.value_and_grad(f, argnums=(0, 1)), x, closure)
-    for fn in (fwd, grad):  # warm-up
-        for _ in range(3):
-            jax.block_until_ready(fn(x, closure))
+    for fn in (fwd, grad):  # its warm-up calls
+        _timed(fn, x, closure, repeat=1)
     fwd_times, grad_times = [], []
     for _ in range(repeat):
         t, value = _timed(fwd, x, closure, repeat=1, warmup=0)

@@ -23,6 +23,12 @@ def beam():
     return paper_beam()
 
 
+def _small_bed_system(beam, diameter=0.5e-3):
+    """Four modes, two spheres per hole, eight shear nodes: a bed small enough to compile fast."""
+    return modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, 0.9), num_modes=4, spheres_per_hole=2,
+                        shear_nodes=8, pressure_scale=5.0)
+
+
 def test_empty_structure_is_the_modal_frf(beam):
     sys = modal_system(beam, None, num_modes=5)
     f = jnp.arange(100.0, 6000.0, 1.0)
@@ -38,9 +44,7 @@ def test_gradient_matches_finite_differences(beam):
 
     @jax.jit
     def zeta3(diameter):
-        sys = modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, 0.9), num_modes=4, spheres_per_hole=2,
-                           shear_nodes=8, pressure_scale=5.0)
-        return linear_damping(sys, modes=4, resolution_hz=1.0, bands=bands)[1][2]
+        return linear_damping(_small_bed_system(beam, diameter), modes=4, resolution_hz=1.0, bands=bands)[1][2]
 
     d, h = 0.3e-3, 1e-7
     g = jax.grad(zeta3)(d)
@@ -66,9 +70,6 @@ def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(b
     assert np.isfinite(g).all() and abs(g[0] - 1) < 5e-3
 
 
-def _small_bed_system(beam):
-    return modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 0.9), num_modes=4, spheres_per_hole=2,
-                        shear_nodes=8, pressure_scale=5.0)
 
 
 def test_rigid_motions_are_the_common_null_space(beam):
@@ -96,9 +97,8 @@ def test_spectral_route_equals_the_lu_route_with_its_gradient(beam):
     bands = mode_bands(np.asarray(modal_system(beam, None, num_modes=4).omega)[2:6] / (2 * math.pi))
 
     def zeta3(diameter, spectral):
-        sys = modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, 0.9), num_modes=4, spheres_per_hole=2,
-                           shear_nodes=8, pressure_scale=5.0)
-        return linear_damping(sys, modes=4, resolution_hz=1.0, bands=bands, spectral=spectral)[1][2]
+        return linear_damping(_small_bed_system(beam, diameter), modes=4, resolution_hz=1.0, bands=bands,
+                              spectral=spectral)[1][2]
 
     fn = jax.jit(zeta3, static_argnums=1)
     d, h = 0.3e-3, 1e-7
