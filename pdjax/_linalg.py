@@ -18,6 +18,8 @@ the uncondensed system for every line; its LAPACK calls (``geev``, the small inv
 fallback LU) form one chain, so they never overlap either.
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -121,6 +123,7 @@ def spectral_ready():
     return jax.default_backend() == "cpu" and jax.local_device_count() == 1
 
 
+@jax.jit
 def rigid_split(mass, null):
     """The damping-independent part of ``spectral_factor``: (q, m_inv, rigid) for the
     symmetric positive definite ``mass`` (N, N) and the rigid-body motions ``null`` (N, r),
@@ -138,6 +141,7 @@ def rigid_split(mass, null):
     return q, jnp.linalg.inv(q.T @ mass @ q), -null @ gram_inv @ null.T
 
 
+@jax.jit
 def spectral_factor(split, stiffness, damping):
     """The eigen-expansion of (K + iωC − ω²M)⁻¹ for ``rigid_split``'s ``split`` of M:
     **returns** ((λ, into, out, rigid), κ) with x_l = out diag(1/(iω_l − λ)) into b_l +
@@ -156,43 +160,81 @@ def spectral_factor(split, stiffness, damping):
     return (lam, v_inv[:, m:] @ (m_inv @ q.T), q @ v[:m], rigid), kappa
 
 
+@jax.jit
 def spectral_apply(factor, w, b):
-    """x_l on the leading n coordinates for loads ``b`` (lines, n) on them (the others
-    unloaded), at ``w`` (lines,) rad/s, all nonzero: ``spectral_factor``'s expansion, in real
-    arithmetic."""
+    """x_l on the leading n coordinates for loads ``b`` on them (the others unloaded): (lines,
+    n), or (n,) the same load on every line; at ``w`` (lines,) rad/s, all nonzero:
+    ``spectral_factor``'s expansion, in real arithmetic. One load folds into the residues
+    (h_r = out_r (into_r · b), so x = [1/(iω − λ)] h: one product over the lines, not two)."""
     lam, into, out, rigid = factor
     n = b.shape[-1]
     re, im = -jnp.real(lam)[None], w[:, None] - jnp.imag(lam)[None]  # iω − λ
     den = re * re + im * im
+    if b.ndim == 1:
+        h = (into[:, :n] @ b)[:, None] * out[:n].T  # (2m, n)
+        return _product(re / den, -im / den, h) + (rigid[:n, :n] @ b)[None] / w[:, None] ** 2
     coef = b @ into[:, :n].T
     cr, ci = jnp.real(coef), jnp.imag(coef)
-    pr, pi = (re * cr + im * ci) / den, (re * ci - im * cr) / den
-    outr, outi = jnp.real(out[:n]).T, jnp.imag(out[:n]).T
-    return (pr @ outr - pi @ outi) + 1j * (pr @ outi + pi @ outr) + (b @ rigid[:n, :n].T) / w[:, None] ** 2
+    p = _product((re * cr + im * ci) / den, (re * ci - im * cr) / den, out[:n].T)  # coef/(iω − λ) @ outᵀ
+    return p + (b @ rigid[:n, :n].T) / w[:, None] ** 2
 
 
-def dynamic_solve(matrices, b, stiffness, damping, split, w):
-    """x with a[l] x[l] = b[l] for the lines' complex-symmetric dynamic stiffness
-    a = ``matrices()`` (lines, n, n): the uncondensed system (K + iω_l C − ω_l² M) condensed
-    onto its leading n coordinates (unloaded elsewhere), ``split`` = ``rigid_split(M, null)``
-    with K and C vanishing on ``null``, at ``w`` (lines,) rad/s; differentiable in a and b.
+def _product(ar, ai, b):
+    """(ar + i ai) @ b for real ``ar``, ``ai`` and complex ``b``, as four real products."""
+    br, bi = jnp.real(b), jnp.imag(b)
+    return (ar @ br - ai @ bi) + 1j * (ar @ bi + ai @ br)
 
-    One eigen-decomposition of (M, K, C) for every line (``spectral_factor``, not
-    differentiated: the derivative is implicit, through ``lax.custom_linear_solve`` with a),
-    or ``solve``'s LU per line where the eigenvectors are ill-conditioned. a is formed only
-    where it is used (the derivative, the fallback): forming it for every pass cost a third
-    of the expansion's gain. Under ``vmap`` both branches run (``lax.cond`` becomes a
-    select): prefer ``lax.map``."""
-    factor, kappa = spectral_factor(*jax.lax.stop_gradient((split, stiffness, damping)))
 
-    def matvec(x):
-        return jnp.einsum("bij,bj->bi", matrices(), x)
+def _solver(system, dynamic, operands, w):
+    """(solve(b), f) of ``dynamic_solve``, undifferentiated: solve(b) is the lines' response to
+    ``b`` ((lines, n), or (n,) on every line) by the expansion, or by ``solve``'s LU after it
+    where κ ≥ ``SPECTRAL_CONDITION_LIMIT`` (two LAPACK calls never overlap: above)."""
+    mass, stiffness, damping, null, f = system(operands)
+    factor, kappa = spectral_factor(rigid_split(mass, null), stiffness, damping)
 
-    def expanded():
-        return jax.lax.custom_linear_solve(matvec, b, lambda _, r: spectral_apply(factor, w, r), symmetric=True)
+    def fallback(b):
+        a, _ = jax.lax.optimization_barrier((_matrices(dynamic, operands, w, f.shape[0]), kappa))
+        return solve(a, jnp.broadcast_to(b, a.shape[:2]))
 
-    def fallback():  # after the eigen-decomposition: two LAPACK calls never overlap (above)
-        a, _ = jax.lax.optimization_barrier((matrices(), kappa))
-        return solve(a, b)
+    return lambda b: jax.lax.cond(kappa < SPECTRAL_CONDITION_LIMIT, spectral_apply, lambda _, __, b: fallback(b),
+                                  factor, w, b), f
 
-    return jax.lax.cond(kappa < SPECTRAL_CONDITION_LIMIT, expanded, fallback)
+
+@functools.partial(jax.jit, static_argnums=(0, 3))
+def _matrices(dynamic, operands, w, n):
+    """The matrices (lines, n, n) of the product ``dynamic``, column by column."""
+    unit = jnp.broadcast_to(jnp.eye(n, dtype=complex)[:, None], (n, w.shape[0], n))
+    return jax.vmap(lambda e: dynamic(operands, w, e), out_axes=-1)(unit)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
+def dynamic_solve(system, dynamic, operands, w):
+    """x (lines, n) with a_l x_l = f on every line l, for the complex-symmetric dynamic
+    stiffness a_l at ``w`` (lines,) rad/s, all nonzero, given as its product
+    ``dynamic(operands, w, y)`` = (a_l y_l)_l: the uncondensed system K + iω_l C − ω_l² M
+    condensed onto its leading n coordinates (unloaded elsewhere), where
+    (M, K, C, null, f) = ``system(operands)``, f (n,) and K, C vanishing on the rigid
+    motions ``null`` (N, r). Differentiable in ``operands`` (a pytree; ``w`` is not
+    differentiated).
+
+    One eigen-decomposition of (M, K, C) for every line (``spectral_factor``), or ``solve``'s
+    LU per line where the eigenvectors are ill-conditioned. The derivative is implicit,
+    ẋ = a⁻¹(ḟ − ȧx), by the same solve (``lax.custom_linear_solve``, symmetric): ``eig`` is
+    never differentiated, a itself is formed only in the fallback (ȧx is the tangent of the
+    product at x), and the choice between expansion and LU sits inside the linear solve, so
+    linearising it keeps no LU-sized residuals. Under ``vmap`` both branches run
+    (``lax.cond`` becomes a select): prefer ``lax.map``."""
+    solver, f = _solver(system, dynamic, operands, w)
+    return solver(f)
+
+
+@dynamic_solve.defjvp
+def _dynamic_solve_jvp(system, dynamic, primals, tangents):
+    (operands, w), (tangent, _) = primals, tangents
+    solver, f = _solver(system, dynamic, operands, w)
+    x = solver(f)
+    a_dot_x = jax.jvp(lambda o: dynamic(o, w, x), (operands,), (tangent,))[1]
+    f_dot = jax.jvp(lambda o: system(o)[4], (operands,), (tangent,))[1]
+    x_dot = jax.lax.custom_linear_solve(lambda y: dynamic(operands, w, y), f_dot[None] - a_dot_x,
+                                        lambda _, r: solver(r), symmetric=True)
+    return x, x_dot

@@ -63,16 +63,24 @@ def _modal_sum(shapes, weights):
     return (jnp.real(weights) @ outer + 1j * (jnp.imag(weights) @ outer)).reshape(-1, n, n)
 
 
+def _apparent(sys: ModalSystem, w):
+    """The spheres' apparent masses times −ω², −ω² m g/(k − ω²m + iωc) with g = k + iωc,
+    as real and imaginary parts (lines, spheres): their resting contacts condensed out
+    (``_response``). Real arithmetic: cheaper than complex division, and so its derivative."""
+    _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
+    m, wc = sys.sphere_mass[None], w[:, None] * c[None]
+    dr = k[None] - w[:, None] ** 2 * m  # d = dr + i wc
+    scale = -(w[:, None] ** 2) * m / (dr * dr + wc * wc)  # −ω² m / |d|²; g d̄ = (k + i wc)(dr − i wc)
+    return scale * (k[None] * dr + wc * wc), scale * wc * (dr - k[None])
+
+
 def condensed(sys: ModalSystem, w):
     """The shear-free, structural-damping-free dynamic stiffness over the modes at the lines
     ``w`` (rad/s), with the spheres condensed out, (lines, modes, modes). See ``_response``."""
     n = sys.num_modes
-    _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
-    phi = sys.phi_spheres
-    m = sys.sphere_mass
-    d = k[None] - w[:, None] ** 2 * m[None] + 1j * w[:, None] * c[None]  # (lines, spheres)
-    apparent = -(w[:, None] ** 2) * m[None] * (k[None] + 1j * w[:, None] * c[None]) / d
-    return _modal_sum(phi, apparent) + (jnp.diag(sys.omega**2)[None] - w[:, None, None] ** 2 * jnp.eye(n)[None])
+    real, imag = _apparent(sys, w)
+    return _modal_sum(sys.phi_spheres, real + 1j * imag) + (jnp.diag(sys.omega**2)[None]
+                                                             - w[:, None, None] ** 2 * jnp.eye(n)[None])
 
 
 def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spectral=False):
@@ -85,13 +93,13 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spectral=
     −ω² m g/(k − ω²m + iωc), g = k + iωc, so every line solves a (modes × modes) system
     instead of a (modes + spheres)² one (~10× faster, equal to ~1e-13). The lines' systems
     are solved by ``_linalg.solve``, or with ``spectral`` (Coulomb shear, one CPU device) by
-    one eigen-expansion of the uncondensed system per pass (``_linalg.dynamic_solve``: ~1.8×
-    faster for one design, same FRF to ~1e-12; its gradient is not cheaper, docs/MODEL.md §16).
+    one eigen-expansion of the uncondensed system per pass (``_linalg.dynamic_solve``: one
+    design ~3× faster, its gradient ~1.6× cheaper, the same FRF to ~1e-12; docs/MODEL.md §16).
     The slip-rate variance at node n, Σ_l |ψ_nᵀ v_l|²,
     is ψ_nᵀ Re(Σ_l v̄_l v_lᵀ) ψ_n: one (modes × modes) Gram matrix per pass instead of
     the rates at every node and line.
     """
-    psi, n = sys.psi_shear, sys.num_modes
+    psi = sys.psi_shear
     w = 2.0 * math.pi * jnp.asarray(freqs)
     df = freqs[1] - freqs[0]
     psd = force_rms**2 / band_hz
@@ -103,27 +111,48 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spectral=
         return (w, *_stick_response(sys, w, base, force, psd * df, iterations), psd)
 
     spectral = spectral and _linalg.spectral_ready()
-    if spectral:  # one eigen-expansion of the uncondensed system per pass
-        mass, stiffness, damping = _matrices(sys)
-        split = _linalg.rigid_split(*jax.lax.stop_gradient((mass, rigid_motions(sys))))
+    if spectral:  # the spheres' part of the lines' matrices, differentiated once, not in every pass
+        apparent = _apparent(sys, w)
 
-    def solve(c_modal):
-        def matrices():
-            return base + 1j * w[:, None, None] * c_modal[None]
-
-        if not spectral:  # pdjax._linalg: LAPACK-free when several devices could wedge its thread pool
-            return _linalg.solve(matrices(), force)
-        return _linalg.dynamic_solve(matrices, force, stiffness, damping.at[:n, :n].add(c_modal - structural), split, w)
+    def solve(shear):
+        if spectral:  # one eigen-expansion of the uncondensed system per pass
+            return _linalg.dynamic_solve(_uncondensed, _dynamic, (sys, apparent, shear), w)
+        # pdjax._linalg: LAPACK-free when several devices could wedge its thread pool
+        return _linalg.solve(base + 1j * w[:, None, None] * (structural + shear)[None], force)
 
     shear = jnp.zeros((sys.num_modes,) * 2)
     for _ in range(iterations if psi.shape[1] else 0):
-        v = w[:, None] * solve(structural + shear)  # modal velocity per unit force, up to the factor i
+        v = w[:, None] * solve(shear)  # modal velocity per unit force, up to the factor i
         gram = jnp.real(v).T @ jnp.real(v) + jnp.imag(v).T @ jnp.imag(v)  # Re Σ_l v̄_l v_lᵀ
         variance = jnp.maximum(jnp.einsum("kn,km,mn->n", psi, gram, psi), 0.0)
         sigma = sys.layer_spacing * jnp.sqrt(psd * df * variance)  # RMS slip rate per node, m/s
         coefficient = sys.shear_weight * sys.layer_spacing * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
         shear = (psi * coefficient) @ psi.T
-    return w, solve(structural + shear), shear, psd
+    return w, solve(shear), shear, psd
+
+
+@jax.jit
+def _uncondensed(operands):
+    """(M, K, C, rigid motions, modal force) of ``_response``'s spectral pass with the shear's
+    equivalent damping ``shear`` (modes × modes) in C; the force acts on the modes only."""
+    sys, _, shear = operands
+    mass, stiffness, damping = _matrices(sys)
+    n = sys.num_modes
+    return mass, stiffness, damping.at[:n, :n].add(shear), rigid_motions(sys), sys.phi_force.astype(complex)
+
+
+@jax.jit
+def _dynamic(operands, w, y):
+    """The product of ``_uncondensed``'s condensed dynamic stiffness at ``w`` with ``y``
+    (lines, modes), line by line, without forming the matrices; real arithmetic (it is
+    differentiated in every pass, ``_linalg.dynamic_solve``)."""
+    sys, (ar, ai), shear = operands  # ar + i ai = _apparent(sys, w)
+    phi, damping = sys.phi_spheres, jnp.diag(2.0 * sys.zeta * sys.omega) + shear
+    yr, yi = jnp.real(y), jnp.imag(y)
+    pr, pi = yr @ phi, yi @ phi
+    stiffness, wl = sys.omega**2 - w[:, None] ** 2, w[:, None]
+    return (((pr * ar - pi * ai) @ phi.T + stiffness * yr - wl * (yi @ damping))
+            + 1j * ((pr * ai + pi * ar) @ phi.T + stiffness * yi + wl * (yr @ damping)))
 
 
 def _stick_response(sys, w, base, force, weight, iterations):

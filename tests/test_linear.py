@@ -86,6 +86,21 @@ def test_rigid_motions_are_the_common_null_space(beam):
     assert float(jnp.max(jnp.abs(sys.psi_shear[:sys.rigid_modes]))) < 1e-12 * float(jnp.max(jnp.abs(sys.psi_shear)))
 
 
+def test_spectral_fallback_matrices_are_the_condensed_system(beam):
+    """The fallback's matrices, formed from the matrix-free product ``_dynamic`` column by
+    column, equal the condensed dynamic stiffness with structural and shear damping."""
+    from pdjax import _linalg
+    from pdjax.linear import _apparent, _dynamic, condensed
+
+    sys = _small_bed_system(beam)
+    w = 2 * math.pi * jnp.arange(150.0, 3000.0, 50.0)
+    shear = 1e-3 * jnp.outer(sys.omega + 1.0, sys.omega + 2.0)
+    shear = shear + shear.T
+    a = _linalg._matrices(_dynamic, (sys, _apparent(sys, w), shear), w, sys.num_modes)
+    ref = condensed(sys, w) + 1j * w[:, None, None] * (jnp.diag(2 * sys.zeta * sys.omega) + shear)[None]
+    assert float(jnp.max(jnp.abs(a - ref))) < 1e-12 * float(jnp.max(jnp.abs(ref)))
+
+
 def test_spectral_route_equals_the_lu_route_with_its_gradient(beam):
     """One eigen-expansion per pass (``spectral=True``, ``_linalg.dynamic_solve``) gives the
     FRF of an LU per line, and the same damping ratios and gradient (checked against central
@@ -119,12 +134,13 @@ def test_spectral_solve_falls_back_at_critical_damping():
     m1, m2, k = 2.0, 0.5, 4.0e6
     mass = jnp.diag(jnp.array([m1, m2]))
     unit = jnp.array([[1.0, -1.0], [-1.0, 1.0]])
-    split = _linalg.rigid_split(mass, jnp.ones((2, 1)))
+    null = jnp.ones((2, 1))
+    split = _linalg.rigid_split(mass, null)
     w = 2 * math.pi * jnp.linspace(10.0, 2000.0, 200)
     b = jnp.ones((w.shape[0], 1), complex)
     critical = 2.0 * math.sqrt(k * m1 * m2 / (m1 + m2))
 
-    def condensed(c):  # the first mass's dynamic stiffness, the second condensed out
+    def condensed(c, w=w):  # the first mass's dynamic stiffness, the second condensed out
         g = k + 1j * w * c
         return (g - w**2 * m1 - g**2 / (g - w**2 * m2))[:, None, None]
 
@@ -132,13 +148,15 @@ def test_spectral_solve_falls_back_at_critical_damping():
         return _linalg.solve(condensed(c), b)
 
     def solve(c):
-        return _linalg.dynamic_solve(lambda: condensed(c), b, k * unit, c * unit, split, w)
+        return _linalg.dynamic_solve(lambda c: (mass, k * unit, c * unit, null, b[0]),
+                                     lambda c, w, y: condensed(c, w)[..., 0] * y, c, w)
 
     for c, ill in ((critical, True), (0.3 * critical, False)):
         factor, kappa = _linalg.spectral_factor(split, k * unit, c * unit)
         assert (float(kappa) > _linalg.SPECTRAL_CONDITION_LIMIT) == ill, (c, kappa)
-        error = float(jnp.max(jnp.abs(_linalg.spectral_apply(factor, w, b) / exact(c) - 1)))
-        assert (error > 1e-9) == ill, error  # the expansion alone: inaccurate only at the coalescence
+        for load in (b, b[0]):  # one load per line, and the same load on every line
+            error = float(jnp.max(jnp.abs(_linalg.spectral_apply(factor, w, load) / exact(c) - 1)))
+            assert (error > 1e-9) == ill, error  # the expansion alone: inaccurate only at the coalescence
         np.testing.assert_allclose(jax.jit(solve)(c), exact(c), rtol=1e-9)
         g = jax.grad(lambda c: jnp.sum(jnp.abs(solve(c)) ** 2))(c)
         g_exact = jax.grad(lambda c: jnp.sum(jnp.abs(exact(c)) ** 2))(c)
