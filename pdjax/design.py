@@ -301,11 +301,13 @@ class Outputs(eqx.Module):
 
 
 def evaluate_physical(physical: Physical, problem: Problem, material: Material) -> Outputs:
-    """Model outputs of a physical design on the calibrated linearised route."""
+    """Model outputs of a physical design on the calibrated linearised route, its lines solved by
+    eigen-expansion (``linear_frf(..., spectral=True)``: forward ~3× and gradient ~1.7× faster
+    than the LU per line, docs/MODEL.md §16)."""
     sys = system(physical, problem, material)
     freqs = jnp.asarray(problem.freqs)
     frf = linear_frf(sys, freqs, force_rms=problem.force_rms, band_hz=problem.band_hz,
-                     iterations=problem.iterations)
+                     iterations=problem.iterations, spectral=True)
     lo, hi = problem.bands
     fits = [half_power_fit(freqs, frf[problem.measurement], a, b) for a, b in zip(lo, hi)]
     return Outputs(jnp.stack([f[1] for f in fits]), jnp.stack([f[0] for f in fits]), freqs, frf,
