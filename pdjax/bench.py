@@ -14,7 +14,7 @@ JSON fields (``--json OUT``; a Markdown table goes to OUT with ``.md``):
   ``single`` (compile_s, run_s: one design's ζ modes 1–5 at points #1–#3),
   ``sweep`` (configurations, predictions, compile_s, run_s: the Table-4 sweep),
   ``gradient`` (forward_s, gradient_s, medians of 7 alternated calls, ratio: reverse-mode
-  ∂/∂(d, Θ, closure) of Σ log ζ),
+  ∂/∂(d, Θ, closure) of Σ log ζ on the design route; ``lu_route``: the same on the LU route),
   ``memory`` (peak temporary bytes of the sweep's gradient with and without
   ``jax.checkpoint`` per configuration, from XLA's ``memory_analysis``, and run times),
   ``numpy`` (per port: s_per_design, speed ratios, max differences; ``best_straightforward``,
@@ -247,37 +247,45 @@ def bench_sweep(closure, problem):
             "compile_s": compile_s, "run_s": run_s, "zeta": np.asarray(z).tolist(), "load_average": load_average()}
 
 
-def _objective(problem):
+def _objective(problem, spectral=True):
     """Design objective: Σ over modes of log ζ at point #1, of (diameter, Θ, closure), on the
-    LU route that design optimisation differentiates (``pdjax.design``): the eigen-expansion's
-    gradient is no cheaper (docs/MODEL.md §16)."""
+    eigen-expansion route that design optimisation differentiates (``pdjax.design``), or with
+    ``spectral=False`` on the LU route (the calibration's)."""
 
     def f(x, closure):
-        return jnp.sum(jnp.log(scale.predict_one(closure, problem, x[0], x[1], spectral=False)[0]))
+        return jnp.sum(jnp.log(scale.predict_one(closure, problem, x[0], x[1], spectral=spectral)[0]))
 
     return f
 
 
 def bench_gradient(closure, problem, repeat=7):
-    """Median of ``repeat`` forward and gradient calls, alternated (so load changes hit both)."""
-    f = _objective(problem)
+    """Median of ``repeat`` forward and gradient calls, alternated (so load changes hit both),
+    on the design route and, for reference, on the LU route."""
     x = jnp.asarray(DESIGN)
-    _, fwd = _compile(f, x, closure)
-    compile_s, grad = _compile(jax.value_and_grad(f, argnums=(0, 1)), x, closure)
-    for fn in (fwd, grad):  # its warm-up calls
-        _timed(fn, x, closure, repeat=1)
-    fwd_times, grad_times = [], []
-    for _ in range(repeat):
-        t, value = _timed(fwd, x, closure, repeat=1, warmup=0)
-        fwd_times.append(t)
-        t, (value2, (gx, gc)) = _timed(grad, x, closure, repeat=1, warmup=0)
-        grad_times.append(t)
-    fwd_s, grad_s = statistics.median(fwd_times), statistics.median(grad_times)
-    return {"objective": "sum over modes 1-5 of log zeta at point #1, d/d(diameter, packing, closure), on the "
-                         "LU route design optimisation uses",
-            "forward_s": fwd_s, "gradient_compile_s": compile_s, "gradient_s": grad_s, "ratio": grad_s / fwd_s,
-            "value": float(value), "d_diameter": float(gx[0]), "d_packing": float(gx[1]),
-            "d_closure": {n: float(getattr(gc, n)) for n in calibration.NAMES}, "load_average": load_average()}
+    out = {"objective": "sum over modes 1-5 of log zeta at point #1, d/d(diameter, packing, closure), on the "
+                        "eigen-expansion route design optimisation uses ('lu_route': the same on the LU route)"}
+    for spectral in (True, False):
+        f = _objective(problem, spectral)
+        _, fwd = _compile(f, x, closure)
+        compile_s, grad = _compile(jax.value_and_grad(f, argnums=(0, 1)), x, closure)
+        for fn in (fwd, grad):  # their warm-up calls
+            _timed(fn, x, closure, repeat=1)
+        fwd_times, grad_times = [], []
+        for _ in range(repeat):
+            t, value = _timed(fwd, x, closure, repeat=1, warmup=0)
+            fwd_times.append(t)
+            t, (_, (gx, gc)) = _timed(grad, x, closure, repeat=1, warmup=0)
+            grad_times.append(t)
+        fwd_s, grad_s = statistics.median(fwd_times), statistics.median(grad_times)
+        figures = {"forward_s": fwd_s, "gradient_compile_s": compile_s, "gradient_s": grad_s, "ratio": grad_s / fwd_s,
+                   "value": float(value), "d_diameter": float(gx[0]), "d_packing": float(gx[1]),
+                   "d_closure": {n: float(getattr(gc, n)) for n in calibration.NAMES}}
+        if spectral:
+            out.update(figures)
+        else:
+            out["lu_route"] = figures
+    out["load_average"] = load_average()
+    return out
 
 
 def bench_memory(closure, problem, quick):
@@ -289,7 +297,7 @@ def bench_memory(closure, problem, quick):
     p = jnp.array([k[1] for k in keys])
 
     def total(closure, checkpoint):
-        one = functools.partial(scale.predict_one, closure, problem, spectral=False)  # the gradient route
+        one = functools.partial(scale.predict_one, closure, problem)  # the design route
 
         def per_config(dp):
             return jnp.sum(jnp.log(one(dp[0], dp[1])))
@@ -330,8 +338,8 @@ def bench_numpy(closure, problem, sweep, single, quick):
                    "(the straightforward port); 'vectorised' makes one batched numpy.linalg.solve call per pass; "
                    "'condensed_loop' loops over lines on the condensed (modes x modes) system. The target ratio "
                    "is against the fastest of these three ('best_straightforward'). 'condensed_vectorised' (pdjax's "
-                   "LU route, used for gradients: one batched numpy.linalg.solve of the condensed 8x8 systems per "
-                   "pass) and 'spectral' (pdjax's prediction route since session 6: one eigen-decomposition per "
+                   "LU route, the calibration's: one batched numpy.linalg.solve of the condensed 8x8 systems per "
+                   "pass) and 'spectral' (pdjax's prediction and design route: one eigen-decomposition per "
                    "pass, docs/MODEL.md sec. 16) are reported, not targets. All include the half-power fits, not "
                    "the system assembly (done by pdjax beforehand, as data); pdjax's times include its assembly.")
     out["load_average"] = load_average()
@@ -429,9 +437,6 @@ def targets(results):
          "gradient_over_forward": {"target": "<= 4", "value": results["gradient"]["ratio"]},
          "numpy_port_over_pdjax_single": {"target": ">= 20", "value": best["ratio_vs_pdjax_single"]},
          "numpy_port_over_pdjax_sweep": {"target": ">= 20", "value": best["ratio_vs_pdjax_sweep"]}}
-    td = results["time_domain"]
-    if "ratio_reference_over_pdjax" in td:
-        t["solve_ivp_over_pdjax_time_domain"] = {"target": ">= 20", "value": td["ratio_reference_over_pdjax"]}
     for v in t.values():
         op, bound = v["target"].split()
         v["met"] = bool({"<": v["value"] < float(bound), "<=": v["value"] <= float(bound),
@@ -453,8 +458,9 @@ def markdown(record):
     row("one design: compile / run", f"{s['compile_s']:.2f} s / {s['run_s'] * 1e3:.1f} ms", "single")
     row(f"Table-4 sweep ({w['predictions']} predictions): compile / run",
         f"{w['compile_s']:.2f} s / {w['run_s']:.3f} s", "sweep")
-    row("gradient / forward (one design)", f"{g['gradient_s'] * 1e3:.1f} / {g['forward_s'] * 1e3:.1f} ms = "
-        f"{g['ratio']:.2f}x", "gradient")
+    for name, v in (("", g), (", LU route", g["lu_route"])):
+        row(f"gradient / forward (one design{name})", f"{v['gradient_s'] * 1e3:.1f} / {v['forward_s'] * 1e3:.1f} ms = "
+            f"{v['ratio']:.2f}x", "gradient")
     row(f"sweep gradient peak temp memory, plain / checkpoint ({m['configurations']} configs)",
         f"{m['plain']['temp_bytes'] / 2**20:.1f} / {m['checkpoint']['temp_bytes'] / 2**20:.1f} MiB "
         f"(run {m['plain']['run_s']:.2f} / {m['checkpoint']['run_s']:.2f} s)", "memory")

@@ -18,7 +18,7 @@ from pdjax.cli import main
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SECTIONS = {"single": {"compile_s", "run_s"}, "sweep": {"configurations", "predictions", "compile_s", "run_s"},
-            "gradient": {"forward_s", "gradient_s", "ratio"}, "memory": {"plain", "checkpoint"},
+            "gradient": {"forward_s", "gradient_s", "ratio", "lu_route"}, "memory": {"plain", "checkpoint"},
             "numpy": {*PORTS, "best_straightforward"},
             "time_domain": set(), "scaling": {"rows"}}
 
@@ -110,5 +110,8 @@ def test_bench_quick_writes_the_documented_json(tmp_path, capsys):
     assert [r["designs"] for r in record["results"]["scaling"]["rows"]] == [1, 8]
     assert all(r["finite"] for r in record["results"]["scaling"]["rows"])
     assert {"target", "value", "met"} <= set(record["targets"]["gradient_over_forward"])
+    g = record["results"]["gradient"]  # both routes differentiate the same objective
+    for name in ("value", "d_diameter", "d_packing"):
+        assert abs(g[name] / g["lu_route"][name] - 1) < 1e-7, (name, g[name], g["lu_route"][name])
     table = (tmp_path / "bench.md").read_text()
     assert "| target | value | met |" in table and table in capsys.readouterr().out
