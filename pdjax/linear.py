@@ -103,16 +103,17 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spectral=
     w = 2.0 * math.pi * jnp.asarray(freqs)
     df = freqs[1] - freqs[0]
     psd = force_rms**2 / band_hz
-    base = condensed(sys, w)
     force = jnp.broadcast_to(sys.phi_force.astype(complex), (w.shape[0], sys.num_modes))
     structural = jnp.diag(2.0 * sys.zeta * sys.omega)
     if sys.stick_length is not None:
-        base = base + 1j * w[:, None, None] * structural[None]
+        base = condensed(sys, w) + 1j * w[:, None, None] * structural[None]
         return (w, *_stick_response(sys, w, base, force, psd * df, iterations), psd)
 
     spectral = spectral and _linalg.spectral_ready()
     if spectral:  # the spheres' part of the lines' matrices, differentiated once, not in every pass
         apparent = _apparent(sys, w)
+    else:  # the lines' matrices without the pass's damping
+        base = condensed(sys, w)
 
     def solve(shear):
         if spectral:  # one eigen-expansion of the uncondensed system per pass

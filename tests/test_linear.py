@@ -70,8 +70,6 @@ def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(b
     assert np.isfinite(g).all() and abs(g[0] - 1) < 5e-3
 
 
-
-
 def test_rigid_motions_are_the_common_null_space(beam):
     """The eigen-expansion splits off the rigid motions of structure and spheres together;
     that is exact only if they carry no stiffness, damping or shear (``rigid_motions``)."""
