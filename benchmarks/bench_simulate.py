@@ -1,11 +1,11 @@
-"""Benchmark of ``pdjax.simulate`` on the paper's beam, against a plain NumPy/SciPy reference.
+"""Benchmark of ``pdjax.model.simulate`` on the paper's beam, against a plain NumPy/SciPy reference.
 
     python benchmarks/bench_simulate.py [--json OUT] [--duration S] [--ref-duration S]
 
 1. Paper's beam, ``ParticleBed(TUNGSTEN_CARBIDE, 0.5 mm, Θ=0.9)`` in every hole, 6 elastic
    modes, band-limited random force: compile and run time of ``simulate`` (rtol 1e-6) over
    ``--duration`` s, steps, throughput, final energy ledger and its closure.
-2. The same equations as ``pdjax.simulate._rhs`` written in NumPy and integrated by
+2. The same equations as ``pdjax.model.simulate._rhs`` written in NumPy and integrated by
    ``scipy.integrate.solve_ivp`` (RK45) over the shorter ``--ref-duration``; pdjax is run
    over that duration too, giving the speed ratio and a physical agreement check (final
    work and dissipation; Θ=1.0 if Θ=0.9 has already diverged chaotically), plus an empty
@@ -35,9 +35,9 @@ from scipy.integrate import solve_ivp
 
 import pdjax  # noqa: F401  (switches JAX to float64 before any array is made)
 from pdjax import TUNGSTEN_CARBIDE, ParticleBed
-from pdjax.beam import paper_beam
-from pdjax.excitation import BandLimitedRandom, Harmonic
-from pdjax.simulate import LEDGER, default_max_steps, initial_state, modal_system, simulate
+from pdjax.structures.beam import paper_beam
+from pdjax.model.excitation import BandLimitedRandom, Harmonic
+from pdjax.model.simulate import LEDGER, default_max_steps, initial_state, modal_system, simulate
 
 NUM_MODES = 6
 RTOL, ATOL = 1e-6, 1e-15
@@ -111,7 +111,7 @@ def numpy_force(force):
 
 
 class NumpyModel:
-    """``pdjax.simulate._rhs`` in NumPy, on the ModalSystem's arrays converted once."""
+    """``pdjax.model.simulate._rhs`` in NumPy, on the ModalSystem's arrays converted once."""
 
     def __init__(self, system, force):
         for name in ("omega", "zeta", "phi_force", "phi_spheres", "psi_shear", "shear_weight", "layer_spacing",
@@ -129,7 +129,7 @@ class NumpyModel:
         self.weight = self.sphere_mass * self.gravity
 
     def contact_law(self, pen, rate):
-        """pdjax.impact.contact_law: softplus penetration, Hertz + gated Tsuji damping."""
+        """pdjax.bed.impact.contact_law: softplus penetration, Hertz + gated Tsuji damping."""
         w = self.contact_smoothing
         d = w * np.logaddexp(pen / w, 0.0)
         root = np.sqrt(np.sqrt(d))

@@ -13,11 +13,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from pdjax import io
-from pdjax.linear import linear_frf
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.plate import paper_plate
-from pdjax.plate_system import (
+from pdjax.model.linear import linear_frf
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.structures.plate import paper_plate
+from pdjax.model.plate_system import (
     POINT_2,
     POINT_4,
     particle_mass,

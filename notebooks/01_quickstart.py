@@ -15,12 +15,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import pdjax  # noqa: F401  (switches JAX to float64)
-from pdjax import calibration, io
-from pdjax.beam import paper_beam
-from pdjax.damping import frf_damping
-from pdjax.linear import linear_damping, linear_frf
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed, particle_mass
+from pdjax.tasks import calibration
+from pdjax import io
+from pdjax.structures.beam import paper_beam
+from pdjax.model.response import frf_damping
+from pdjax.model.linear import linear_damping, linear_frf
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed, particle_mass
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")

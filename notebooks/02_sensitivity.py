@@ -18,12 +18,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import pdjax  # noqa: F401
-from pdjax import calibration, io
-from pdjax.beam import Beam, Section, paper_beam
-from pdjax.damping import mode_bands
-from pdjax.linear import linear_damping
-from pdjax.material import STEEL, TUNGSTEN_CARBIDE
-from pdjax.packing import Hole, ParticleBed
+from pdjax.tasks import calibration
+from pdjax import io
+from pdjax.structures.beam import Beam, Section, paper_beam
+from pdjax.model.response import mode_bands
+from pdjax.model.linear import linear_damping
+from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE
+from pdjax.bed.packing import Hole, ParticleBed
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")

@@ -20,11 +20,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import pdjax  # noqa: F401
-from pdjax import calibration, io, paper
-from pdjax.beam import paper_beam
-from pdjax.linear import linear_damping
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
+from pdjax.tasks import calibration
+from pdjax import io, paper
+from pdjax.structures.beam import paper_beam
+from pdjax.model.linear import linear_damping
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")
@@ -33,7 +34,7 @@ beam = paper_beam()
 bands = calibration._bands(beam)
 
 # %% [markdown]
-# The whole grid in one jitted, vmapped evaluation (`pdjax.scale.evaluate` chunks and shards
+# The whole grid in one jitted, vmapped evaluation (`pdjax.tasks.scale.evaluate` chunks and shards
 # larger batches).
 
 # %%

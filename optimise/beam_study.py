@@ -2,13 +2,13 @@
 
     python optimise/beam_study.py [--config optimise/beam.toml] [--out out/optimise] [--resume]
 
-Same as ``pdjax optimise``; the study itself is ``pdjax.study.run_study`` (docs/MODEL.md,
+Same as ``pdjax optimise``; the study itself is ``pdjax.app.study.run_study`` (docs/MODEL.md,
 "Design optimisation").
 """
 
 import sys
 
-from pdjax.cli import main
+from pdjax.app.cli import main
 
 if __name__ == "__main__":
     argv = sys.argv[1:]

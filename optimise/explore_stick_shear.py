@@ -2,10 +2,10 @@
 
 docs/MODEL.md §13, "A fourth parameter that helps". The shipped shear is pure Coulomb
 sliding between particle layers. With ``modal_system(..., stick_ratio=λ)`` each shear node
-is instead a Jenkins element (``pdjax.shear.stick_rate``): the layers stick below a slip
+is instead a Jenkins element (``pdjax.bed.shear.stick_rate``): the layers stick below a slip
 δ_y = λs (s the layer spacing; Mindlin's partial-slip length scales as d at a given
 pressure, so λ is size-free), and the linearised route makes each node a Maxwell element
-(``pdjax.linear``). This script fits (E_c, e, pressure scale, λ) — or one δ_y for every
+(``pdjax.model.linear``). This script fits (E_c, e, pressure scale, λ) — or one δ_y for every
 size, ``--scaling constant`` — to the visible Table-4 values through the linearised route
 with optax L-BFGS and prints the steps, the score per size and the predictions (about 2 min
 on 2 cores). ``--spread M`` adds a fifth parameter (session 5, MODEL.md §13): each equivalent
@@ -30,11 +30,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from pdjax import calibration, paper
-from pdjax.beam import paper_beam
-from pdjax.linear import linear_damping
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed, layer_spacing
+from pdjax.tasks import calibration
+from pdjax import paper
+from pdjax.structures.beam import paper_beam
+from pdjax.model.linear import linear_damping
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed, layer_spacing
 
 jax.config.update("jax_enable_x64", True)
 SETTINGS = calibration.SETTINGS

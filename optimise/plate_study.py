@@ -3,12 +3,12 @@
     python optimise/plate_study.py [--config optimise/plate.toml] [--out out/optimise-plate] [--resume]
 
 Same as ``pdjax optimise --config optimise/plate.toml``; the study itself is
-``pdjax.plate_study.run_study`` (docs/MODEL.md §15, "Plate").
+``pdjax.app.plate_study.run_study`` (docs/MODEL.md §15, "Plate").
 """
 
 import sys
 
-from pdjax.cli import main
+from pdjax.app.cli import main
 
 if __name__ == "__main__":
     argv = sys.argv[1:]

@@ -18,7 +18,7 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from pdjax.material import (  # noqa: E402
+from pdjax.bed.material import (  # noqa: E402
     ALUMINIUM,
     STAINLESS_STEEL,
     STEEL,
@@ -26,7 +26,7 @@ from pdjax.material import (  # noqa: E402
     Material,
     internal_friction,
 )
-from pdjax.packing import Hole, ParticleBed  # noqa: E402
+from pdjax.bed.packing import Hole, ParticleBed  # noqa: E402
 
 __version__ = "0.1.0"
 

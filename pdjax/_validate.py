@@ -16,7 +16,7 @@ import numpy as np
 #: How pdjax's traced (run-time) checks fail: "default" (equinox's, ``EQX_ON_ERROR``:
 #: normally raise through a host callback) or "nan" (no callback: the checked value becomes
 #: NaN). Set with ``traced_checks`` before tracing; the CLI uses "nan" with its persistent
-#: compilation cache, which cannot store executables with host callbacks (pdjax.cache).
+#: compilation cache, which cannot store executables with host callbacks (pdjax.app.cache).
 _TRACED_ON_ERROR = "default"
 
 
@@ -39,7 +39,7 @@ class PdjaxInputError(ValueError):
     """A physical parameter outside its allowed range."""
 
 
-def _concrete(x):
+def concrete(x):
     try:
         return np.asarray(x, dtype=float)
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
@@ -64,7 +64,7 @@ def check_range(x, name, lo=-math.inf, hi=math.inf, unit="", lo_open=False, hi_o
     """
     unit_s = f" {unit}" if unit else " (dimensionless)"
     allowed = _range_text(lo, hi, lo_open, hi_open)
-    concrete = _concrete(x)
+    concrete = concrete(x)
     if concrete is not None:
         bad = ((concrete <= lo) if lo_open else (concrete < lo)) | ((concrete >= hi) if hi_open else (concrete > hi))
         bad = bad | ~np.isfinite(concrete)
@@ -82,6 +82,6 @@ def check_range(x, name, lo=-math.inf, hi=math.inf, unit="", lo_open=False, hi_o
 
 def warn_if(condition, message):
     """Emit a ``UserWarning`` when ``condition`` is concretely true (no-op under tracing)."""
-    c = _concrete(condition)
+    c = concrete(condition)
     if c is not None and bool(np.any(c)):
         warnings.warn(message, UserWarning, stacklevel=3)

@@ -12,7 +12,7 @@ import pdjax  # noqa: F401  (enables jax_enable_x64 before any array is created)
 
 assert jax.config.jax_enable_x64, "importing pdjax must enable float64"
 
-# In-process CLI tests must not write to the user's compilation cache (pdjax.cache); the
+# In-process CLI tests must not write to the user's compilation cache (pdjax.app.cache); the
 # cache's own tests run the CLI in subprocesses with an explicit environment.
 os.environ.setdefault("PDJAX_NO_CACHE", "1")
 
@@ -26,7 +26,7 @@ def run_study(config_text, tmp_path, capsys):
     """``pdjax optimise`` on ``config_text`` in ``tmp_path``, quietly: checks it exits 0,
     reports its improvement factor and writes every output file; **returns** (out folder,
     result.json record)."""
-    from pdjax.cli import main
+    from pdjax.app.cli import main
 
     config = tmp_path / "tiny.toml"
     config.write_text(config_text)

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import pdjax  # noqa: F401
-from pdjax.audit import audit, modal_amplitude
-from pdjax.beam import paper_beam
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
+from pdjax.tasks.audit import audit, modal_amplitude
+from pdjax.structures.beam import paper_beam
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
 
 ZETA_05_FULL = (0.0128, 0.00402, 0.0649, 0.0354, 0.101)  # Table 4, 0.5 mm, 100 %
 
@@ -41,7 +41,7 @@ def test_coulomb_shear_scales_inversely_with_level_and_spheres_do_not(result):
 def test_figures_quoted_in_model_md(result):
     """docs/MODEL.md §9: shear falls 9–38× short for 0.5 mm; §13: under the calibrated
     closure the seated spheres resonate near 2.4 kHz (0.5 mm) and 5.3 kHz (0.1 mm)."""
-    from pdjax import calibration
+    from pdjax.tasks import calibration
 
     ratio = np.asarray(ZETA_05_FULL) / np.asarray(result["zeta_shear"])
     np.testing.assert_allclose(ratio, [14.1, 9.0, 33.6, 24.3, 37.9], rtol=0.01)

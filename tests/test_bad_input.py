@@ -15,14 +15,16 @@ import jax.numpy as jnp
 import pytest
 
 import pdjax  # noqa: F401  (float64)
-from pdjax import excitation, frf, impact, packing, plate
+from pdjax.model import excitation, frf
+from pdjax.bed import impact, packing
+from pdjax.structures import plate
 from pdjax._validate import PdjaxInputError
-from pdjax.beam import Beam, Section, paper_beam
-from pdjax.cli import main
-from pdjax.damping import frf_damping
-from pdjax.material import STEEL, TUNGSTEN_CARBIDE, Material, internal_friction
-from pdjax.packing import Hole, ParticleBed
-from pdjax.simulate import modal_system, simulate
+from pdjax.structures.beam import Beam, Section, paper_beam
+from pdjax.app.cli import main
+from pdjax.model.response import frf_damping
+from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE, Material, internal_friction
+from pdjax.bed.packing import Hole, ParticleBed
+from pdjax.model.simulate import modal_system, simulate
 
 NAN = float("nan")
 ND = "(dimensionless)"
@@ -303,14 +305,14 @@ def test_unbounded_range_is_written_open():
 
 def test_frf_damping_validates_peak_before_simulating(monkeypatch):
     """A typo in ``peak`` must not cost a full simulation before it is reported."""
-    import pdjax.damping
+    import pdjax.model.response
 
     def no_simulation(*args, **kwargs):
         raise AssertionError("frf_damping simulated before validating its 'peak' choice")
 
-    monkeypatch.setattr(pdjax.damping, "simulate", no_simulation)
+    monkeypatch.setattr(pdjax.model.response, "simulate", no_simulation)
     with pytest.raises(ValueError, match="peak = 'max'"):
-        pdjax.damping.frf_damping(_empty(), peak="max")
+        pdjax.model.response.frf_damping(_empty(), peak="max")
 
 
 def test_error_under_jit_names_parameter_and_range():

@@ -11,10 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pdjax import cache
+from pdjax.app import cache
 from pdjax._validate import check_range, traced_checks
-from pdjax.bench import PORTS
-from pdjax.cli import main
+from pdjax.app.bench import PORTS
+from pdjax.app.cli import main
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SECTIONS = {"single": {"compile_s", "run_s"}, "sweep": {"configurations", "predictions", "compile_s", "run_s"},
@@ -65,7 +65,7 @@ def test_traced_checks_nan_mode_has_no_callback_and_is_restored():
 def _cli(args, env_extra):
     env = {k: v for k, v in os.environ.items() if k not in ("PDJAX_NO_CACHE", "PDJAX_CACHE_DIR")}
     env.update(env_extra, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, "-m", "pdjax.cli", *args], capture_output=True, text=True, env=env,
+    return subprocess.run([sys.executable, "-m", "pdjax.app.cli", *args], capture_output=True, text=True, env=env,
                           timeout=600)
 
 

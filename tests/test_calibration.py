@@ -11,12 +11,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pdjax import calibration, paper
-from pdjax.beam import paper_beam
-from pdjax.damping import frf_damping
-from pdjax.linear import linear_damping
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
+from pdjax.tasks import calibration
+from pdjax import paper
+from pdjax.structures.beam import paper_beam
+from pdjax.model.response import frf_damping
+from pdjax.model.linear import linear_damping
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
 
 RECORD = calibration.record()
 CLOSURE = calibration.load()
@@ -124,8 +125,8 @@ def test_laplace_covariance_matches_finite_differences():
 
 _RECOVERY = """
 import json, jax, numpy as np, jax.numpy as jnp
-from pdjax import calibration
-from pdjax.beam import paper_beam
+from pdjax.tasks import calibration
+from pdjax.structures.beam import paper_beam
 truth = calibration.Closure(jnp.asarray(2.5e8), jnp.asarray(0.5), jnp.asarray(1.0))
 keys = [(0.1, 1.0), (0.5, 0.5), (0.5, 1.0)]
 beam = paper_beam()

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from pdjax.beam import paper_beam
-from pdjax.cli import main
+from pdjax.structures.beam import paper_beam
+from pdjax.app.cli import main
 
 
 def run(capsys, *argv):
@@ -56,7 +56,7 @@ def test_bad_input_is_one_line_and_nonzero(capsys, argv, needle):
 
 
 def test_argparse_errors_are_one_line():
-    proc = subprocess.run([sys.executable, "-m", "pdjax.cli", "damping", "--packing", "x"], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "pdjax.app.cli", "damping", "--packing", "x"], capture_output=True,
                           text=True)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "invalid float value" in proc.stderr

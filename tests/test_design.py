@@ -1,4 +1,4 @@
-"""Design optimisation (pdjax.design, pdjax.study, ``pdjax optimise``): gradients, feasibility
+"""Design optimisation (pdjax.tasks.design, pdjax.app.study, ``pdjax optimise``): gradients, feasibility
 by construction, exact resume, improvement, config errors, finite gradients at the edges.
 
 Small models only: two holes, five modes, one sphere per hole, four shear nodes, 2 Hz lines.
@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from conftest import run_study
 
-from pdjax import design
-from pdjax.beam import paper_beam
-from pdjax.cli import main
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.simulate import modal_system
+from pdjax.tasks import design
+from pdjax.structures.beam import paper_beam
+from pdjax.app.cli import main
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.model.simulate import modal_system
 
 
 @pytest.fixture(scope="module")
@@ -155,7 +155,7 @@ def test_resume_equals_uninterrupted(problem, objective, uninterrupted, tmp_path
     ("band_hz = [5000.0, 100.0]", "key 'band_hz' = [5000.0, 100.0] must be [lo, hi]"),
     ("steps = [", "malformed TOML"),
     ("modes = [1, 6]", "key 'modes' = [1, 6] must be a non-empty list of mode numbers in [1, 5]"),
-    # the plate study's keys (pdjax.plate_study), the same checker
+    # the plate study's keys (pdjax.app.plate_study), the same checker
     ("structure = 'plate'\nsteps = 0", "key 'steps' = 0 is outside the allowed range [1, 10000]"),
     ("structure = 'plate'\nmass_budget_g = -0.5",
      "key 'mass_budget_g' = -0.5 is outside the allowed range (0, 5000] g"),

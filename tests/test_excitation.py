@@ -8,7 +8,7 @@ import pytest
 
 import pdjax  # noqa: F401
 from pdjax._validate import PdjaxInputError
-from pdjax.excitation import BandLimitedRandom, Harmonic, Impulse, SweptSine
+from pdjax.model.excitation import BandLimitedRandom, Harmonic, Impulse, SweptSine
 
 
 @pytest.fixture(scope="module")

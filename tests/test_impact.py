@@ -11,8 +11,8 @@ import pytest
 from conftest import HOLE_RADIUS as R
 
 from pdjax._validate import PdjaxInputError
-from pdjax.impact import CONTACT_SMOOTHING as W
-from pdjax.impact import (
+from pdjax.bed.impact import CONTACT_SMOOTHING as W
+from pdjax.bed.impact import (
     contact_force,
     damping_coefficient,
     effective_modulus,
@@ -20,8 +20,8 @@ from pdjax.impact import (
     hertz_stiffness,
     wall_contact_count,
 )
-from pdjax.material import STEEL, TUNGSTEN_CARBIDE, Material
-from pdjax.packing import Hole, ParticleBed, fill_height, particle_mass
+from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE, Material
+from pdjax.bed.packing import Hole, ParticleBed, fill_height, particle_mass
 
 BED = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 0.5)
 HOLE = Hole(6e-3, 0.5)

@@ -49,7 +49,7 @@ def test_json_results_carry_version_config_and_hash(tmp_path):
 @pytest.mark.slow
 def test_killed_cli_run_leaves_no_torn_result(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "pdjax.cli", "simulate", "--empty", "--num-modes", "3", "--duration", "0.2",
+    cmd = [sys.executable, "-m", "pdjax.app.cli", "simulate", "--empty", "--num-modes", "3", "--duration", "0.2",
            "--quiet", "--out", str(out)]
     start = time.time()
     subprocess.run(cmd, check=True, capture_output=True)

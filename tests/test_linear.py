@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 import pdjax  # noqa: F401
-from pdjax.beam import paper_beam
-from pdjax.damping import mode_bands
-from pdjax.frf import modal_frf
-from pdjax.linear import linear_damping, linear_frf
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.simulate import modal_system
+from pdjax.structures.beam import paper_beam
+from pdjax.model.response import mode_bands
+from pdjax.model.frf import modal_frf
+from pdjax.model.linear import linear_damping, linear_frf
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.model.simulate import modal_system
 
 
 @pytest.fixture(scope="module")
@@ -73,10 +73,10 @@ def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(b
 def test_rigid_motions_are_the_common_null_space(beam):
     """The eigen-expansion splits off the rigid motions of structure and spheres together;
     that is exact only if they carry no stiffness, damping or shear (``rigid_motions``)."""
-    from pdjax.linear import _matrices, rigid_motions
+    from pdjax.model.linear import matrices, rigid_motions
 
     sys = _small_bed_system(beam)
-    mass, stiffness, damping = _matrices(sys)
+    mass, stiffness, damping = matrices(sys)
     null = rigid_motions(sys)
     assert null.shape == (sys.num_modes + sys.num_spheres, sys.rigid_modes)
     for matrix in (stiffness, damping):
@@ -88,7 +88,7 @@ def test_spectral_fallback_matrices_are_the_condensed_system(beam):
     """The fallback's matrices, formed from the matrix-free product ``_dynamic`` column by
     column, equal the condensed dynamic stiffness with structural and shear damping."""
     from pdjax import _linalg
-    from pdjax.linear import _apparent, _dynamic, condensed
+    from pdjax.model.linear import _apparent, _dynamic, condensed
 
     sys = _small_bed_system(beam)
     w = 2 * math.pi * jnp.arange(150.0, 3000.0, 50.0)

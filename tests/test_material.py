@@ -7,7 +7,7 @@ import pytest
 from conftest import central_difference
 
 from pdjax._validate import PdjaxInputError
-from pdjax.material import (
+from pdjax.bed.material import (
     ALUMINIUM,
     DIAMETER_RANGE,
     PARTICLE_MATERIALS,

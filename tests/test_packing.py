@@ -14,8 +14,8 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 from pdjax._validate import PdjaxInputError
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import (
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import (
     PSI_MAX,
     PSI_MIN,
     Hole,

@@ -3,8 +3,8 @@
 import pytest
 
 from pdjax import paper
-from pdjax.beam import EMPTY_BEAM_DAMPING, SOLID_BEAM_FREQUENCIES_HZ
-from pdjax.material import STAINLESS_STEEL, TUNGSTEN_CARBIDE
+from pdjax.structures.beam import EMPTY_BEAM_DAMPING, SOLID_BEAM_FREQUENCIES_HZ
+from pdjax.bed.material import STAINLESS_STEEL, TUNGSTEN_CARBIDE
 
 
 def test_withheld_rows_stay_withheld():

@@ -10,9 +10,9 @@ import pytest
 from conftest import HOLE_RADIUS as R
 
 from pdjax._validate import PdjaxInputError
-from pdjax.material import STEEL, Material
-from pdjax.packing import Hole
-from pdjax.plate import (
+from pdjax.bed.material import STEEL, Material
+from pdjax.bed.packing import Hole
+from pdjax.structures.plate import (
     Plate,
     elastic_frequencies,
     evaluate,

@@ -1,4 +1,4 @@
-"""Plate design optimisation (pdjax.plate_design, pdjax.plate_study): gradients against finite
+"""Plate design optimisation (pdjax.tasks.plate_design, pdjax.app.plate_study): gradients against finite
 differences, finite gradients at the box's edges (Θ = 1, empty and full-length fills),
 feasibility by construction, the traced system equal to ``plate_system`` at the paper's
 arrangements, exact resume, the time-domain check, the CLI study (its config errors: test_design.py).
@@ -18,11 +18,11 @@ import pytest
 from conftest import run_study
 from jax.flatten_util import ravel_pytree
 
-from pdjax import design
-from pdjax import plate_design as pd
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.plate_system import particle_mass, plate_system
+from pdjax.tasks import design
+from pdjax.tasks import plate_design as pd
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.model.plate_system import particle_mass, plate_system
 
 SMALL = {"basis_size": 6, "num_modes": 8, "spheres_per_hole": 1, "shear_nodes": 2, "resolution_hz": 4.0,
          "iterations": 1}
@@ -170,8 +170,8 @@ def test_time_domain_check_agrees_with_the_linearised_route(problem, objective):
     point #2) against the optimiser's linearised route on the same lines, arrangement 2 at the
     test level: the band-RMS accelerance within 5 % (docs/MODEL.md §15.1: 1–2 % at the
     default size)."""
-    from pdjax.linear import linear_frf
-    from pdjax.plate_study import _time_domain
+    from pdjax.model.linear import linear_frf
+    from pdjax.app.plate_study import _time_domain
 
     value_fn, _ = objective
     physical = pd.paper_physical(problem, "partial")

@@ -11,14 +11,14 @@ import pytest
 from conftest import HOLE_RADIUS as R
 
 from pdjax._validate import PdjaxInputError
-from pdjax.cli import main
-from pdjax.damping import mode_bands
-from pdjax.frf import modal_frf
-from pdjax.linear import linear_damping, linear_frf
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.plate import evaluate, evaluate_slopes, modes, paper_plate
-from pdjax.plate_system import (
+from pdjax.app.cli import main
+from pdjax.model.response import mode_bands
+from pdjax.model.frf import modal_frf
+from pdjax.model.linear import linear_damping, linear_frf
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.structures.plate import evaluate, evaluate_slopes, modes, paper_plate
+from pdjax.model.plate_system import (
     EXCITATION_XY,
     MEASUREMENT_XY,
     PARTIAL_FRACTION_PRINTED,
@@ -128,7 +128,7 @@ def test_slopes_and_relative_slope_are_derivatives_of_w(plate):
     s = 0.5 * SIDE * (xi + 1.0)
     yh = 0.5 * SIDE + float(hole.lateral)
     all_c = np.asarray(modes(plate)[1])
-    from pdjax.plate_system import mode_coefficients
+    from pdjax.model.plate_system import mode_coefficients
     cc = np.asarray(mode_coefficients(plate, SMALL["num_modes"])[1])
     assert cc.shape == (N * N, 3 + SMALL["num_modes"]) and all_c.shape == (N * N, N * N)
     slope = (np.asarray(evaluate(plate, cc, s + d, yh)[0]) - np.asarray(evaluate(plate, cc, s - d, yh)[0])) / (2 * d)

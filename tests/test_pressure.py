@@ -9,7 +9,7 @@ import pytest
 from conftest import HOLE_RADIUS as R
 from conftest import central_difference
 
-from pdjax.pressure import (
+from pdjax.bed.pressure import (
     GRAVITY,
     half_chord,
     integrate_pressure_ode,

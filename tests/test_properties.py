@@ -18,14 +18,14 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import pdjax  # noqa: F401  (float64)
-from pdjax import impact, packing, pressure, shear
-from pdjax.beam import Beam, Section, paper_beam
-from pdjax.damping import mode_bands
-from pdjax.excitation import Impulse
-from pdjax.frf import half_power_fit, modal_frf
-from pdjax.material import STEEL, TUNGSTEN_CARBIDE, internal_friction
-from pdjax.packing import PSI_MIN, Hole, ParticleBed
-from pdjax.simulate import modal_system, simulate
+from pdjax.bed import impact, packing, pressure, shear
+from pdjax.structures.beam import Beam, Section, paper_beam
+from pdjax.model.response import mode_bands
+from pdjax.model.excitation import Impulse
+from pdjax.model.frf import half_power_fit, modal_frf
+from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE, internal_friction
+from pdjax.bed.packing import PSI_MIN, Hole, ParticleBed
+from pdjax.model.simulate import modal_system, simulate
 
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 

@@ -6,8 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from pdjax import calibration, paper
-from pdjax.cli import main
+from pdjax.tasks import calibration
+from pdjax import paper
+from pdjax.app.cli import main
 
 
 @pytest.fixture(scope="module")

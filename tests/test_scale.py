@@ -1,4 +1,4 @@
-"""Scale-out (pdjax.scale): chunked == unchunked, sharded over two forced host devices ==
+"""Scale-out (pdjax.tasks.scale): chunked == unchunked, sharded over two forced host devices ==
 one device, and two processes under jax.distributed == one process."""
 
 import json
@@ -11,7 +11,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from pdjax import calibration, scale
+from pdjax.tasks import calibration, scale
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: Reduced grid (mode 1 only, ~630 lines) keeps these tests to seconds.
@@ -66,7 +66,7 @@ SHARDED = textwrap.dedent(f"""
     import jax
     import numpy as np
     import pdjax
-    from pdjax import calibration, scale
+    from pdjax.tasks import calibration, scale
     assert len(jax.devices()) == 2, jax.devices()
     problem = scale.Problem.paper(top_hz={TOP_HZ})
     d, p = {DIAMETERS}, {PACKINGS}
@@ -97,7 +97,7 @@ WORKER = textwrap.dedent(f"""
     pid, port = int(sys.argv[1]), sys.argv[2]
     jax.distributed.initialize(coordinator_address="127.0.0.1:" + port, num_processes=2, process_id=pid)
     import pdjax
-    from pdjax import scale
+    from pdjax.tasks import scale
     assert jax.process_count() == 2 and len(jax.devices()) == 2 and len(jax.local_devices()) == 1
     z = scale.evaluate({DIAMETERS}, {PACKINGS}, problem=scale.Problem.paper(top_hz={TOP_HZ}), chunk=2)
     print(json.dumps(z.tolist()))

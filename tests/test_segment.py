@@ -1,4 +1,4 @@
-"""Reduced hole-segment model (pdjax.segment): physics checks and the DEM reference band."""
+"""Reduced hole-segment model (pdjax.tasks.segment): physics checks and the DEM reference band."""
 
 import json
 import math
@@ -9,10 +9,10 @@ import subprocess
 import numpy as np
 import pytest
 
-from pdjax.cli import main
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.segment import segment_dissipation, segment_response
+from pdjax.app.cli import main
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.tasks.segment import segment_dissipation, segment_response
 
 DATA = os.path.join(os.path.dirname(__file__), "..", "pdjax", "data", "dem_segment.json")
 DEM_DIR = os.path.join(os.path.dirname(__file__), "..", "validation", "dem")

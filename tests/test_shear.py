@@ -12,10 +12,10 @@ from conftest import HOLE_RADIUS as R
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pdjax.material import TUNGSTEN_CARBIDE, internal_friction
-from pdjax.packing import Hole, ParticleBed, fill_height, layer_spacing
-from pdjax.pressure import GRAVITY
-from pdjax.shear import loss_factor, shear_energy_per_cycle, shear_force_per_length
+from pdjax.bed.material import TUNGSTEN_CARBIDE, internal_friction
+from pdjax.bed.packing import Hole, ParticleBed, fill_height, layer_spacing
+from pdjax.bed.pressure import GRAVITY
+from pdjax.bed.shear import loss_factor, shear_energy_per_cycle, shear_force_per_length
 
 CURVATURE = 1e-3  # rad/m: slope amplitude A (x - L/2), |θ_a| ≤ 2.5e-4 rad, slips ~ 1e-7 m
 BASE = dict(diameter=0.3e-3, packing=0.9, psi=0.625, mu_scale=1.0, wall_friction=0.3, offset=0.0,

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import pdjax  # noqa: F401  (float64)
-from pdjax.beam import paper_beam
-from pdjax.excitation import BandLimitedRandom, Harmonic, Impulse
-from pdjax.frf import half_power, modal_frf, ring_down, welch_h1
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.simulate import default_max_steps, modal_system, simulate
+from pdjax.structures.beam import paper_beam
+from pdjax.model.excitation import BandLimitedRandom, Harmonic, Impulse
+from pdjax.model.frf import half_power, modal_frf, ring_down, welch_h1
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.model.simulate import default_max_steps, modal_system, simulate
 
 FS = 16384.0
 ZETA = np.array([0.02, 0.015, 0.01, 0.01, 0.01])
@@ -157,7 +157,7 @@ def test_half_power_fit_is_robust_to_line_scatter():
     """Analytic three-mode FRF: both extractions recover ζ; with 20 % multiplicative line
     scatter (as impacts put into H1) the least-squares fit stays within 30 %, while raw
     line crossings do not (which is why frf_damping fits)."""
-    from pdjax.frf import half_power_fit
+    from pdjax.model.frf import half_power_fit
 
     f = jnp.arange(0.0, 3000.0, 1.0)
     omega = 2 * math.pi * jnp.array([0.0, 350.0, 964.0, 1890.0])
@@ -187,7 +187,7 @@ def test_outputs_are_consistent_derivatives(empty):
 def test_batch_flags_a_failing_member_and_keeps_the_others(beam):
     """Under vmap one member exhausting max_steps is flagged (status 1); the other keeps
     the values of its own single run; nothing is silently NaN."""
-    from pdjax.simulate import simulate_batch, stack_systems
+    from pdjax.model.simulate import simulate_batch, stack_systems
 
     bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)  # full packing at the test level: seated, not chaotic
     systems = [modal_system(beam, bed, num_modes=3, spheres_per_hole=2, shear_nodes=8, contact_modulus=e)

@@ -1,4 +1,4 @@
-"""Compare the reduced model (pdjax.segment) with the shipped DEM reference.
+"""Compare the reduced model (pdjax.tasks.segment) with the shipped DEM reference.
 
 Usage (repository root): PYTHONPATH=. python validation/dem/compare.py [--figure PATH] [--mark-claims]
 Prints a Markdown table (the one in docs/MODEL.md) and writes the figure (default
@@ -13,9 +13,9 @@ import sys
 import numpy as np
 
 import pdjax  # noqa: F401  (float64)
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.segment import segment_dissipation
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.tasks.segment import segment_dissipation
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DATA = os.path.join(HERE, "..", "..", "pdjax", "data", "dem_segment.json")
@@ -76,7 +76,7 @@ def table(rs):
 def beam_estimate(rs, data):
     """What the DEM's transverse dissipation would add to the paper's beam (modes 3 and 5).
 
-    At the experiment's response level (``pdjax.audit``: 10 N RMS random force, measured ζ
+    At the experiment's response level (``pdjax.tasks.audit``: 10 N RMS random force, measured ζ
     of the 0.5 mm, Θ = 1 beam) each point x of a hole moves across it with amplitude
     |A(x)| = |q_k φ_k(x)|; the DEM's dissipation per cycle per metre at that Γ(x) and the
     nearest DEM frequency (log-log interpolation in Γ, extrapolated below the smallest Γ
@@ -85,10 +85,10 @@ def beam_estimate(rs, data):
     **Returns** rows (mode, f, tip Γ, ζ from DEM transverse, ζ shear (9'), ζ measured).
     """
     from pdjax import paper
-    from pdjax.audit import audit
-    from pdjax.beam import free_free_shapes, paper_beam
-    from pdjax.packing import particle_mass
-    from pdjax.shear import fill_quadrature
+    from pdjax.tasks.audit import audit
+    from pdjax.structures.beam import free_free_shapes, paper_beam
+    from pdjax.bed.packing import particle_mass
+    from pdjax.bed.shear import fill_quadrature
 
     beam = paper_beam()
     zeta_exp = paper.table4("experiment")[(0.5, 1.0)]
@@ -104,7 +104,7 @@ def beam_estimate(rs, data):
         g_dem, d_dem = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
         omega = 2 * np.pi * f
         mass = float(beam.mass_per_length) * length + sum(float(particle_mass(pbed, h)) for h in beam.section.holes)
-        norm = 1.0 / np.sqrt(mass)  # as pdjax.audit: modes normalised with beam + particles
+        norm = 1.0 / np.sqrt(mass)  # as pdjax.tasks.audit: modes normalised with beam + particles
         energy = 0.0
         for h in beam.section.holes:
             x, w = (np.asarray(v) for v in fill_quadrature(h, 64))
@@ -129,8 +129,8 @@ def beam_cost(rs, data):
     count from the 0.5 mm baseline runs (median wall s per simulated ms per particle), at
     the DEM's 5 GPa and at solid WC (600 GPa: time step ∝ E^(-1/2), 11x more steps).
     **Returns** a dict."""
-    from pdjax.beam import paper_beam
-    from pdjax.packing import particle_mass
+    from pdjax.structures.beam import paper_beam
+    from pdjax.bed.packing import particle_mass
 
     base = [r for r in rs if r["diameter_mm"] == 0.5 and baseline(r, data)]
     per_particle = float(np.median([r["wall_s_per_ms"] / r["count"] for r in base]))
@@ -156,7 +156,7 @@ def mark_claims(rs, data, path):
                p["restitution"])
         p["model_over_dem_at_shipping"] = ratio[key]
         p["agreement_claimed"] = bool(baseline(p, data) and 1 / BAND <= ratio[key] <= BAND)
-    data["agreement"] = (f"agreement_claimed: baseline contact parameters and pdjax.segment (defaults, DEM's achieved "
+    data["agreement"] = (f"agreement_claimed: baseline contact parameters and pdjax.tasks.segment (defaults, DEM's achieved "
                          f"Θ) within a factor {BAND:g} of the wall-force route when shipped; tests/test_segment.py "
                          "holds the model to it there")
     with open(path, "w") as f:

@@ -1,7 +1,7 @@
 """Particles in the holes of the plate: its ``ModalSystem`` (paper Section 8).
 
 The same model as the beam's (``simulate.modal_system``, docs/MODEL.md §7 and §11), on the
-Rayleigh–Ritz modes of the *empty drilled* plate (``pdjax.plate``):
+Rayleigh–Ritz modes of the *empty drilled* plate (``pdjax.structures.plate``):
 
 * **Modes.** Three rigid-body modes first (translation and the two rotations, omega 0,
   ``ModalSystem.rigid_modes = 3``), then ``num_modes`` elastic modes, all mass-normalised
@@ -37,18 +37,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax._validate import PdjaxInputError, _concrete, check_range
-from pdjax.damping import mode_bands
-from pdjax.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres
-from pdjax.linear import _matrices, linear_damping
-from pdjax.packing import (
+from pdjax._validate import PdjaxInputError, concrete, check_range
+from pdjax.model.response import mode_bands
+from pdjax.bed.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres
+from pdjax.model.linear import matrices, linear_damping
+from pdjax.bed.packing import (
     Hole,
     ParticleBed,
     check_bed_in_hole,
     fill_height,
     layer_spacing,
 )
-from pdjax.plate import (
+from pdjax.structures.plate import (
     RIGID_BODY_MODES,
     Plate,
     evaluate,
@@ -56,9 +56,9 @@ from pdjax.plate import (
     modes,
     stiffness_and_mass,
 )
-from pdjax.pressure import GRAVITY
-from pdjax.shear import fill_quadrature, relative_slope, shear_force_per_length
-from pdjax.simulate import SLIP_RATE_SMOOTHING, ModalSystem, closure_defaults
+from pdjax.bed.pressure import GRAVITY
+from pdjax.bed.shear import fill_quadrature, relative_slope, shear_force_per_length
+from pdjax.model.simulate import SLIP_RATE_SMOOTHING, ModalSystem, closure_defaults
 
 #: Default points of the paper's plate (Fig. 21(b) is missing; docs/MODEL.md §11), (x, y) in
 #: m from the corner where the x- and y-holes start. The excitation lies in the quarter the
@@ -157,8 +157,8 @@ def crossing_volume(hole_x: Hole, hole_y: Hole, plate: Plate, packing, order=16,
 def _check_depths(holes_x, holes_y):
     for i, hx in enumerate(holes_x):
         for j, hy in enumerate(holes_y):
-            d = _concrete(hx.offset - hy.offset)
-            r = _concrete(hx.radius + hy.radius)
+            d = concrete(hx.offset - hy.offset)
+            r = concrete(hx.radius + hy.radius)
             if d is not None and r is not None and 0.0 < abs(float(d)) < float(r):
                 raise PdjaxInputError(
                     f"holes x{i} and y{j} cross at different depths (offset difference {float(d):g} m): "
@@ -170,7 +170,7 @@ def bed_volumes(bed, holes_x, holes_y, plate: Plate):
     length, less half of the bed volume it shares with each crossing hole.
 
     ``bed`` is one ``ParticleBed`` for every hole or a tuple of them, one per hole (x-holes
-    first: per-hole packing ratios, as in ``pdjax.plate_design``). Differentiable in the
+    first: per-hole packing ratios, as in ``pdjax.tasks.plate_design``). Differentiable in the
     fill extents and packings."""
     beds = _per_hole(bed, holes_x + holes_y)
     nx = len(holes_x)
@@ -222,7 +222,7 @@ def plate_system(plate: Plate, bed: ParticleBed | None = None, arrangement="full
     check_range(num_modes, "num_modes", 1.0, float(plate.basis_size**2 - RIGID_BODY_MODES - 1))
     excitation_xy = _in_plate(excitation_xy, plate, "excitation_xy")
     measurement_xy = _in_plate(np.atleast_2d(np.asarray(measurement_xy, dtype=float)), plate, "measurement_xy")
-    lm = _concrete(jnp.concatenate([plate.line_mass_x, plate.line_mass_y]))
+    lm = concrete(jnp.concatenate([plate.line_mass_x, plate.line_mass_y]))
     if lm is not None and np.any(lm != 0.0):
         raise PdjaxInputError("plate line_mass_x/line_mass_y must be 0 for plate_system: the particles enter "
                               "through bed and arrangement (as equivalent spheres)")
@@ -243,7 +243,7 @@ def plate_system(plate: Plate, bed: ParticleBed | None = None, arrangement="full
     sys, next_hz = _assemble(plate, bed, holes_x, holes_y, num_modes, zeta, excitation_xy, measurement_xy,
                              counts, _traced(restitution), _traced(contact_modulus), pressure_scale, shear_nodes,
                              _traced(slip_rate_smoothing), _traced(contact_smoothing), _traced(gravity))
-    last, following = _concrete(sys.omega[-1] / (2.0 * math.pi)), _concrete(next_hz)
+    last, following = concrete(sys.omega[-1] / (2.0 * math.pi)), concrete(next_hz)
     if last is not None and following is not None and following - last < 1e-6 * following:
         raise PdjaxInputError(f"num_modes = {num_modes} keeps one mode of a repeated pair ({float(last):.1f} Hz): "
                               f"the result would depend on an arbitrary basis of the pair; use {num_modes - 1} "
@@ -388,7 +388,7 @@ def resonances(sys: ModalSystem, modes=8):
     resonances (added mass, absorber coupling) by more than the half-spacing of the empty
     plate's close modes, so bands from the empty plate's frequencies would miss them.
     """
-    mass, stiffness, _ = (np.asarray(a) for a in _matrices(sys))
+    mass, stiffness, _ = (np.asarray(a) for a in matrices(sys))
     scale = 1.0 / np.sqrt(np.diag(mass))  # the mass matrix is diagonal
     w2, v = np.linalg.eigh(stiffness * scale[:, None] * scale[None, :])
     r = sys.rigid_modes

@@ -50,9 +50,9 @@ from jaxtyping import Array, Float
 
 from pdjax._smooth import safe_sqrt
 from pdjax._validate import check_range
-from pdjax.beam import free_free_shapes
-from pdjax.material import STEEL, Material
-from pdjax.packing import Hole
+from pdjax.structures.beam import free_free_shapes
+from pdjax.bed.material import STEEL, Material
+from pdjax.bed.packing import Hole
 
 #: Number of rigid-body modes of a free plate (translation and two rotations).
 RIGID_BODY_MODES = 3

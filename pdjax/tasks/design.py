@@ -17,7 +17,7 @@ every constraint:
   shared out by a softmax over ``n + 1`` gaps (side wall, between holes, side wall), so the
   holes never overlap and keep ``min_wall`` to each other and to every face.
 
-Model outputs (``Outputs``) come from the calibrated linearised route (``pdjax.linear``,
+Model outputs (``Outputs``) come from the calibrated linearised route (``pdjax.model.linear``,
 ``calibration.SETTINGS``): per-mode damping and frequency from ``half_power_fit`` of the
 accelerance, the accelerance itself, the particle mass. **Objectives** are functions
 ``loss(outputs) -> scalar`` to *minimise* (``OBJECTIVES``; any JAX function of ``Outputs`` can
@@ -39,14 +39,14 @@ import optax
 
 from pdjax import io
 from pdjax._validate import PdjaxInputError
-from pdjax.beam import Beam, Section, paper_beam
-from pdjax.calibration import SETTINGS
-from pdjax.damping import mode_bands
-from pdjax.frf import half_power_fit
-from pdjax.linear import linear_frf
-from pdjax.material import DIAMETER_RANGE, PARTICLE_MATERIALS, STEEL, Material
-from pdjax.packing import PSI_SETTLED, Hole, ParticleBed
-from pdjax.simulate import modal_system
+from pdjax.structures.beam import Beam, Section, paper_beam
+from pdjax.tasks.calibration import SETTINGS
+from pdjax.model.response import mode_bands
+from pdjax.model.frf import half_power_fit
+from pdjax.model.linear import linear_frf
+from pdjax.bed.material import DIAMETER_RANGE, PARTICLE_MATERIALS, STEEL, Material
+from pdjax.bed.packing import PSI_SETTLED, Hole, ParticleBed
+from pdjax.model.simulate import modal_system
 
 #: Every reparameterised bound is shrunk by this much (m) so rounding never crosses it.
 EPS = 1e-9

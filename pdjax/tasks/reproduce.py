@@ -13,12 +13,13 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax import calibration, io, paper
-from pdjax.beam import paper_beam
-from pdjax.frf import half_power_fit
-from pdjax.linear import linear_frf, linear_response
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed, particle_mass
+from pdjax.tasks import calibration
+from pdjax import io, paper
+from pdjax.structures.beam import paper_beam
+from pdjax.model.frf import half_power_fit
+from pdjax.model.linear import linear_frf, linear_response
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed, particle_mass
 
 DIAMETERS_MM = (0.1, 0.3, 0.5)
 PACKINGS = (0.5, 0.9, 1.0)
@@ -195,7 +196,7 @@ def reproduce(out_dir="out/reproduce", recalibrate=False, leave_one_out=False, p
         # callbacks otherwise (docs/MODEL.md §13).
         say("calibrating the closure (L-BFGS over the visible Table-4 values) ...")
         path = os.path.join(out_dir, "calibration.json")
-        command = [sys.executable, "-m", "pdjax.calibration", "--out", path]
+        command = [sys.executable, "-m", "pdjax.tasks.calibration", "--out", path]
         if leave_one_out:
             command.append("--leave-one-out")
         proc = subprocess.Popen(command, env={**os.environ, "EQX_ON_ERROR": "nan"}, stderr=subprocess.PIPE, text=True)

@@ -4,13 +4,13 @@ Three global, physical parameters (docs/MODEL.md §13, "Calibration"), the same 
 particle size, packing and mode:
 
 * ``contact_modulus`` E_c (Pa): modulus of the particle–wall Hertz contacts that carry
-  each equivalent sphere (``pdjax.impact.wall_contact_count``);
+  each equivalent sphere (``pdjax.bed.impact.wall_contact_count``);
 * ``restitution`` e of those contacts;
 * ``pressure_scale``: factor on the gravity (Janssen) pressure between particle layers,
   i.e. on the Coulomb shear force.
 
 They are fitted by L-BFGS (optax) to the visible Table-4 values through the linearised
-model of ``pdjax.linear`` at the test level ``force_rms`` (the prediction route; the
+model of ``pdjax.model.linear`` at the test level ``force_rms`` (the prediction route; the
 time-domain simulation checks it, tests/test_calibration.py). The loss is the mean squared
 log10 error; the uncertainty is the Laplace (Gauss–Newton) covariance of the fitted
 unconstrained parameters. The shipped fit lives in ``pdjax/data/calibration.json``.
@@ -29,14 +29,14 @@ import numpy as np
 import optax
 
 from pdjax import paper
-from pdjax.beam import Beam, paper_beam
-from pdjax.damping import mode_bands
-from pdjax.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
-from pdjax.impact import _restitution_table
-from pdjax.linear import linear_damping
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
-from pdjax.simulate import modal_system
+from pdjax.structures.beam import Beam, paper_beam
+from pdjax.model.response import mode_bands
+from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
+from pdjax.bed.impact import restitution_table
+from pdjax.model.linear import linear_damping
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.model.simulate import modal_system
 
 #: The model settings every calibrated prediction uses (docs/MODEL.md §13).
 SETTINGS = {
@@ -67,7 +67,7 @@ class Closure(eqx.Module):
 
 
 def _e_min():
-    return float(_restitution_table()[1].min()) + 1e-3
+    return float(restitution_table()[1].min()) + 1e-3
 
 
 def to_unconstrained(closure: Closure):
@@ -239,7 +239,7 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
 def leave_one_out(fit: Fit, max_steps=12, tol=1e-6, progress=None):
     """Refit without each configuration in turn (from ``fit``'s closure) and predict it.
 
-    Each refit runs in a fresh process (``python -m pdjax.calibration --without D,THETA``):
+    Each refit runs in a fresh process (``python -m pdjax.tasks.calibration --without D,THETA``):
     a second large jitted fit in the process of a first one has been seen to hang in
     XLA's CPU runtime (docs/MODEL.md §13). **Returns** {key: [ζ modes 1–5]} of
     out-of-sample predictions.
@@ -251,7 +251,7 @@ def leave_one_out(fit: Fit, max_steps=12, tol=1e-6, progress=None):
     start = json.dumps({n: float(getattr(fit.closure, n)) for n in NAMES})
     out = {}
     for i, key in enumerate(fit.keys):
-        command = [sys.executable, "-m", "pdjax.calibration", "--without", f"{key[0]},{key[1]}", "--start", start,
+        command = [sys.executable, "-m", "pdjax.tasks.calibration", "--without", f"{key[0]},{key[1]}", "--start", start,
                    "--max-steps", str(max_steps), "--tol", str(tol)]
         proc = subprocess.run(command, env={**os.environ, "EQX_ON_ERROR": "nan"}, capture_output=True, text=True,
                               timeout=3600)
@@ -269,7 +269,7 @@ def to_json(fit: Fit, loo=None, seconds=None):
     zeta = np.asarray(predict(c, fit.keys))
     preds = {k: [float(z) for z in zeta[i]] for i, k in enumerate(fit.keys)}
     record = {
-        "source": "pdjax.calibration.calibrate on the visible rows of Table 4 (0.3 mm rows withheld); "
+        "source": "pdjax.tasks.calibration.calibrate on the visible rows of Table 4 (0.3 mm rows withheld); "
                   "refit with `pdjax reproduce --recalibrate` or `python optimise/calibrate.py`",
         "settings": SETTINGS,
         "closure": {n: float(getattr(c, n)) for n in NAMES},
@@ -311,7 +311,7 @@ def _shipped():
 
 
 def main(argv=None):
-    """``python -m pdjax.calibration [--leave-one-out] [--out FILE] [--max-steps N]``: refit
+    """``python -m pdjax.tasks.calibration [--leave-one-out] [--out FILE] [--max-steps N]``: refit
     and write the record (run with ``EQX_ON_ERROR=nan``, as ``optimise/calibrate.py`` and
     ``pdjax reproduce --recalibrate`` do)."""
     import argparse
@@ -319,7 +319,7 @@ def main(argv=None):
 
     from pdjax import io
 
-    parser = argparse.ArgumentParser(prog="python -m pdjax.calibration", description=main.__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m pdjax.tasks.calibration", description=main.__doc__.splitlines()[0])
     parser.add_argument("--leave-one-out", action="store_true", help="also refit without each configuration")
     parser.add_argument("--out", default="pdjax/data/calibration.json", help="where to write the record")
     parser.add_argument("--max-steps", type=int, default=40, help="L-BFGS steps at most (default 40)")

@@ -38,9 +38,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax import calibration, io, scale
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
+from pdjax.tasks import calibration, scale
+from pdjax import io
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
 
 SCHEMA = "pdjax-bench/1"
 #: One design for the single-prediction and gradient figures: 0.5 mm, Θ = 0.9.
@@ -108,7 +109,7 @@ PORTS = ("loop", "vectorised", "condensed_loop", "condensed_vectorised", "spectr
 
 
 def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, method="loop"):
-    """``pdjax.linear.linear_frf`` ported to NumPy, with the same fixed point (slip-rate
+    """``pdjax.model.linear.linear_frf`` ported to NumPy, with the same fixed point (slip-rate
     variance from the modal Gram matrix, as pdjax). ``method`` solves the lines: "loop", the
     full (modes + spheres) system with ``numpy.linalg.solve`` line by line (the straightforward
     port); "vectorised", one batched call over the lines; "condensed_loop" and
@@ -186,7 +187,7 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, method="loop"):
     shear = np.zeros_like(damping)
     for _ in range(iterations if psi.shape[1] else 0):
         v = w[:, None] * solve(damping + shear)  # velocity per unit force, up to the factor i
-        gram = (v.real.T @ v.real + v.imag.T @ v.imag)  # Re Σ_l v̄_l v_lᵀ, as pdjax.linear
+        gram = (v.real.T @ v.real + v.imag.T @ v.imag)  # Re Σ_l v̄_l v_lᵀ, as pdjax.model.linear
         sigma = s["layer_spacing"] * np.sqrt(psd * df * np.maximum(np.einsum("kn,km,mn->n", psi, gram, psi), 0.0))
         coefficient = s["shear_weight"] * s["layer_spacing"] * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
         shear = (psi * coefficient) @ psi.T
@@ -195,7 +196,7 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, method="loop"):
 
 
 def numpy_half_power_fit(freqs, frf, f_lo, f_hi, level=0.5):
-    """``pdjax.frf.half_power_fit`` (accelerance) in NumPy: the same weighted quadratic fit."""
+    """``pdjax.model.frf.half_power_fit`` (accelerance) in NumPy: the same weighted quadratic fit."""
     w = 2.0 * math.pi * freqs
     receptance = np.abs(frf) / np.where(w > 0, w, 1.0) ** 2
     band = (freqs >= f_lo) & (freqs <= f_hi)
@@ -238,7 +239,7 @@ def bench_single(closure, problem):
 def bench_sweep(closure, problem):
     d = jnp.array([k[0] * 1e-3 for k in scale.TABLE4_KEYS])
     p = jnp.array([k[1] for k in scale.TABLE4_KEYS])
-    compile_s, fn = _compile(lambda c, d, p: scale._batched(c, problem, d, p), closure, d, p)
+    compile_s, fn = _compile(lambda c, d, p: scale.batched(c, problem, d, p), closure, d, p)
     run_s, z = _timed(fn, closure, d, p, repeat=5)
     return {"definition": "9 (diameter, packing) configurations of Table 4 x 3 measurement points = 27 "
                           "predictions of zeta modes 1-5 (one linearised solve per configuration gives all 3 "
@@ -249,7 +250,7 @@ def bench_sweep(closure, problem):
 
 def _objective(problem, spectral=True):
     """Design objective: Σ over modes of log ζ at point #1, of (diameter, Θ, closure), on the
-    eigen-expansion route that design optimisation differentiates (``pdjax.design``), or with
+    eigen-expansion route that design optimisation differentiates (``pdjax.tasks.design``), or with
     ``spectral=False`` on the LU route (the calibration's)."""
 
     def f(x, closure):
@@ -365,8 +366,8 @@ def bench_time_domain(closure, quick):
     if bs is None:
         return {"skipped": "benchmarks/bench_simulate.py not found (installed without the source tree)",
                 "load_average": load_average()}
-    from pdjax.beam import paper_beam
-    from pdjax.excitation import BandLimitedRandom
+    from pdjax.structures.beam import paper_beam
+    from pdjax.model.excitation import BandLimitedRandom
 
     duration, ref_duration = (0.02, 0.005) if quick else (0.2, 0.02)
     system = closure.system(paper_beam(), ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=bs.NUM_MODES)

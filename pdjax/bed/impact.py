@@ -23,8 +23,8 @@ from jaxtyping import Array, Float
 
 from pdjax._smooth import safe_pow, softplus
 from pdjax._validate import check_range
-from pdjax.material import Material
-from pdjax.packing import Hole, ParticleBed, chord_width, fill_height, particle_mass
+from pdjax.bed.material import Material
+from pdjax.bed.packing import Hole, ParticleBed, chord_width, fill_height, particle_mass
 
 #: Default contact smoothing length, m: well below the ~1e-8 m vibration amplitudes and
 #: Hertz penetrations of the paper's beam (docs/MODEL.md).
@@ -32,7 +32,7 @@ CONTACT_SMOOTHING = 1e-11
 
 
 @functools.cache
-def _restitution_table(num=80):
+def restitution_table(num=80):
     """e(α) for the dimensionless Tsuji impact, by RK4 (numpy; ~1 s, run once on first use)."""
     alpha = np.concatenate([[0.0], np.geomspace(1e-3, 3.0, num - 1)])
     dt = 2e-4
@@ -62,7 +62,7 @@ def _restitution_table(num=80):
 
 def damping_coefficient(restitution):
     """Tsuji damping factor α(e) giving restitution e (dimensionless), e ∈ [e_min, 1]."""
-    alpha, table = _restitution_table()
+    alpha, table = restitution_table()
     e = check_range(restitution, "restitution e", float(table.min()), 1.0)
     # e decreases with α; interpolate on the increasing reversed table.
     return jnp.interp(e, jnp.asarray(table[::-1]), jnp.asarray(alpha[::-1]))
@@ -197,7 +197,7 @@ def equivalent_spheres(bed: ParticleBed, hole: Hole, wall: Material, count: int 
         diameter=height,
         gap=2.0 * hole.radius - height,
         stiffness=contacts * hertz_stiffness(modulus, 0.5 * bed.diameter),
-        restitution=check_range(restitution, "restitution e", float(_restitution_table()[1].min()), 1.0),
+        restitution=check_range(restitution, "restitution e", float(restitution_table()[1].min()), 1.0),
         smoothing=check_range(smoothing, "contact smoothing", 0.0, lo_open=True, unit="m"),
     )
 

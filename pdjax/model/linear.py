@@ -23,14 +23,14 @@ import jax
 import jax.numpy as jnp
 
 from pdjax import _linalg
-from pdjax.damping import mode_bands
-from pdjax.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
-from pdjax.frf import half_power_fit
-from pdjax.impact import resting_contact
-from pdjax.simulate import ModalSystem
+from pdjax.model.response import mode_bands
+from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
+from pdjax.model.frf import half_power_fit
+from pdjax.bed.impact import resting_contact
+from pdjax.model.simulate import ModalSystem
 
 
-def _matrices(sys: ModalSystem):
+def matrices(sys: ModalSystem):
     """Mass, stiffness and (shear-free) damping matrices over [modes, spheres]."""
     n, j = sys.num_modes, sys.num_spheres
     _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
@@ -49,7 +49,7 @@ def _matrices(sys: ModalSystem):
 def rigid_motions(sys: ModalSystem):
     """Basis (modes + spheres, rigid modes) of the rigid-body motions of structure and spheres
     together: rigid mode r with every sphere following the wall, z_j = φ_rj. They are the
-    common null space of the stiffness and damping of ``_matrices`` (the shear's slopes
+    common null space of the stiffness and damping of ``matrices`` (the shear's slopes
     vanish on rigid modes)."""
     r = sys.rigid_modes
     return jnp.concatenate([jnp.eye(sys.num_modes)[:, :r], sys.phi_spheres[:r].T])
@@ -137,7 +137,7 @@ def _uncondensed(operands):
     """(M, K, C, rigid motions, modal force) of ``_response``'s spectral pass with the shear's
     equivalent damping ``shear`` (modes × modes) in C; the force acts on the modes only."""
     sys, _, shear = operands
-    mass, stiffness, damping = _matrices(sys)
+    mass, stiffness, damping = matrices(sys)
     n = sys.num_modes
     return mass, stiffness, damping.at[:n, :n].add(shear), rigid_motions(sys), sys.phi_force.astype(complex)
 
@@ -216,7 +216,7 @@ def linear_response(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=T
     """``(linear_frf(...), linear_dissipation(...))`` from one solve of the lines."""
     w, xq, shear, psd = _response(sys, freqs, force_rms, band_hz, iterations)
     x = jnp.concatenate([xq, _sphere_displacement(sys, w, xq)], axis=1)
-    damping = _matrices(sys)[2]
+    damping = matrices(sys)[2]
     df = freqs[1] - freqs[0]
     if sys.stick_length is None:
         full_shear = jnp.zeros_like(damping).at[:sys.num_modes, :sys.num_modes].set(shear)

@@ -8,12 +8,13 @@ import sys
 def _audit(args):
     import numpy as np
 
-    from pdjax import calibration, paper
-    from pdjax.audit import audit
-    from pdjax.beam import paper_beam
-    from pdjax.material import TUNGSTEN_CARBIDE
-    from pdjax.packing import ParticleBed
-    from pdjax.pressure import GRAVITY
+    from pdjax.tasks import calibration
+    from pdjax import paper
+    from pdjax.tasks.audit import audit
+    from pdjax.structures.beam import paper_beam
+    from pdjax.bed.material import TUNGSTEN_CARBIDE
+    from pdjax.bed.packing import ParticleBed
+    from pdjax.bed.pressure import GRAVITY
 
     beam = paper_beam()
     rows = []
@@ -49,8 +50,8 @@ def _audit(args):
 
 
 def _bed(args):
-    from pdjax.material import PARTICLE_MATERIALS
-    from pdjax.packing import ParticleBed
+    from pdjax.bed.material import PARTICLE_MATERIALS
+    from pdjax.bed.packing import ParticleBed
 
     if args.material not in PARTICLE_MATERIALS:
         raise ValueError(f"material = {args.material!r} is not one of {sorted(PARTICLE_MATERIALS)}")
@@ -59,8 +60,8 @@ def _bed(args):
 
 def _beam_system(args, bed):
     """The paper's beam under the shipped calibrated closure (``--uncalibrated``: physical one)."""
-    from pdjax.beam import paper_beam
-    from pdjax.simulate import modal_system
+    from pdjax.structures.beam import paper_beam
+    from pdjax.model.simulate import modal_system
 
     if args.structure != "beam":
         raise ValueError(f"structure = {args.structure!r}: only 'beam' is available for this command")
@@ -76,7 +77,7 @@ STRUCTURES = ("beam", "plate")
 def _resolve_structure(args):
     """Check --structure/--arrangement/--point and fill the per-structure defaults in place."""
     from pdjax._validate import check_range
-    from pdjax.plate_system import ARRANGEMENTS, PARTIAL_FRACTION
+    from pdjax.model.plate_system import ARRANGEMENTS, PARTIAL_FRACTION
 
     if args.structure not in STRUCTURES:
         raise ValueError(f"structure = {args.structure!r} is not one of {', '.join(map(repr, STRUCTURES))}")
@@ -102,16 +103,16 @@ def _resolve_structure(args):
 
 
 def _plate_system(args, bed):
-    from pdjax.plate import paper_plate
-    from pdjax.plate_system import plate_system
+    from pdjax.structures.plate import paper_plate
+    from pdjax.model.plate_system import plate_system
 
     return plate_system(paper_plate(basis_size=PLATE_BASIS), bed, args.arrangement, num_modes=args.num_modes,
                         partial_fraction=getattr(args, "partial_fraction", None), calibrated=not args.uncalibrated)
 
 
 def _particle_mass(bed):
-    from pdjax.beam import paper_beam
-    from pdjax.packing import particle_mass
+    from pdjax.structures.beam import paper_beam
+    from pdjax.bed.packing import particle_mass
 
     return 0.0 if bed is None else float(sum(particle_mass(bed, h) for h in paper_beam().section.holes))
 
@@ -124,7 +125,7 @@ def _damping(args):
     _resolve_structure(args)
     bed = _bed(args)
     from pdjax._validate import check_range
-    from pdjax.calibration import SETTINGS
+    from pdjax.tasks.calibration import SETTINGS
 
     level = SETTINGS["force_rms_n"] if args.force_rms is None else args.force_rms
     check_range(level, "force_rms", 0.0, lo_open=True, unit="N")
@@ -134,15 +135,15 @@ def _damping(args):
     measurement = args.point - 1 if plate else 0
     if args.route == "linear":
         if plate:
-            from pdjax.plate_system import plate_damping
+            from pdjax.model.plate_system import plate_damping
 
             f, z = (np.asarray(a) for a in plate_damping(system, modes=count, measurement=measurement,
                                                          force_rms=level, iterations=4))
         else:
             import equinox as eqx
 
-            from pdjax.damping import mode_bands
-            from pdjax.linear import linear_damping
+            from pdjax.model.response import mode_bands
+            from pdjax.model.linear import linear_damping
 
             # one compiled function (cached between runs), not hundreds of eager op compilations
             bands = tuple(tuple(float(x) for x in b) for b in mode_bands(system.elastic_frequencies_hz(5)))
@@ -150,7 +151,7 @@ def _damping(args):
                                                                            iterations=4, bands=bands))
         route = "linear"
     else:
-        from pdjax.damping import frf_damping
+        from pdjax.model.response import frf_damping
 
         if not args.json:
             print(f"simulating the paper's {args.structure}, {args.diameter_mm} mm {args.material}, packing "
@@ -165,7 +166,7 @@ def _damping(args):
     if bad and not plate:
         raise RuntimeError(f"no resonance found for modes {bad}: refine --resolution-hz")
     if plate:  # an unresolved mode reports its undamped coupled resonance, zeta null
-        from pdjax.plate_system import particle_mass, resonances
+        from pdjax.model.plate_system import particle_mass, resonances
 
         f = np.where(np.isfinite(f), f, np.sort(resonances(system, count)))
         mass = float(particle_mass(system))
@@ -204,10 +205,11 @@ def _simulate(args):
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from pdjax import excitation, io
+    from pdjax.model import excitation
+    from pdjax import io
     from pdjax._validate import check_range
-    from pdjax.frf import welch_h1
-    from pdjax.simulate import default_max_steps, simulate
+    from pdjax.model.frf import welch_h1
+    from pdjax.model.simulate import default_max_steps, simulate
 
     check_range(args.duration, "duration", 0.0, lo_open=True, unit="s")
     bed = None if args.empty else _bed(args)
@@ -267,7 +269,7 @@ def _simulate(args):
 
 
 def _reproduce(args):
-    from pdjax.reproduce import reproduce
+    from pdjax.tasks.reproduce import reproduce
 
     def say(text):
         print(text, file=sys.stderr, flush=True)
@@ -281,7 +283,7 @@ def _reproduce(args):
 def _segment(args):
     from pdjax import io
     from pdjax._validate import check_range
-    from pdjax.segment import FREQUENCY_RANGE, GAMMA_RANGE, segment_dissipation
+    from pdjax.tasks.segment import FREQUENCY_RANGE, GAMMA_RANGE, segment_dissipation
 
     check_range(args.frequency_hz, "frequency", *FREQUENCY_RANGE, unit="Hz")
     check_range(args.gamma, "gamma (peak wall acceleration / g)", *GAMMA_RANGE, lo_open=True)
@@ -312,7 +314,7 @@ def _segment(args):
 def _optimise(args):
     import os
 
-    from pdjax.study import describe, run_study
+    from pdjax.app.study import describe, run_study
 
     def say(text):
         if not args.quiet:
@@ -325,7 +327,7 @@ def _optimise(args):
 
 
 def _bench(args):
-    from pdjax import bench
+    from pdjax.app import bench
 
     def say(text):
         print(text, file=sys.stderr, flush=True)
@@ -339,11 +341,11 @@ def _modes(args):
     if args.count < 1 or args.count > 20:
         raise ValueError(f"count = {args.count} is outside the allowed range [1, 20]")
     if args.structure == "beam":
-        from pdjax.beam import paper_beam
+        from pdjax.structures.beam import paper_beam
 
         f = np.asarray(paper_beam().bending_frequencies(args.count))
     elif args.structure == "plate":
-        from pdjax.plate import elastic_frequencies, paper_plate
+        from pdjax.structures.plate import elastic_frequencies, paper_plate
 
         f = np.asarray(elastic_frequencies(paper_plate(basis_size=12), args.count))
     else:
@@ -521,7 +523,7 @@ def main(argv=None):
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    from pdjax import cache
+    from pdjax.app import cache
     from pdjax._validate import traced_checks
 
     previous = traced_checks()

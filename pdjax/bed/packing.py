@@ -12,8 +12,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from pdjax._smooth import safe_sqrt, smoothstep
-from pdjax._validate import _concrete, check_range, error_if, warn_if
-from pdjax.material import DIAMETER_RANGE, PRESSURE_COEFFICIENT, WALL_FRICTION, Material, internal_friction
+from pdjax._validate import concrete, check_range, error_if, warn_if
+from pdjax.bed.material import DIAMETER_RANGE, PRESSURE_COEFFICIENT, WALL_FRICTION, Material, internal_friction
 
 #: Filling ratios of the two regular layer packings (Fig. 4) and after settling (Section 3.3).
 PSI_MIN = math.pi / 6.0  # 0.5236, simple cubic layers, s = 2r
@@ -49,7 +49,7 @@ class Hole(eqx.Module):
         self.fill_end = check_range(fill_end, "fill_end", 0.0, unit="m")
         check_range(self.fill_end - self.fill_start, "fill extent (fill_end - fill_start)", 0.0,
                     lo_open=True, unit="m")
-        length = _concrete(self.length)
+        length = concrete(self.length)
         if length is not None and length.ndim == 0:  # concrete: name the value the user gave
             check_range(self.fill_end, "fill_end", 0.0, float(length), unit="m")
         else:
@@ -111,7 +111,7 @@ def check_bed_in_hole(bed: ParticleBed, hole: Hole):
             "particle diameter exceeds a fifth of the hole diameter: outside the paper's validity range "
             "(Section 3.1); the layered-bed model may be inaccurate")
     layers = fill_height(bed.packing, hole.radius) / layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
-    if _concrete(layers) is not None:  # eagerly here; under jit layer_heights checks it at run time
+    if concrete(layers) is not None:  # eagerly here; under jit layer_heights checks it at run time
         check_range(layers, "layers in the bed (fill height / layer spacing)", 0.0, bed.max_layers,
                     unit="(build the ParticleBed with a larger max_layers)")
 

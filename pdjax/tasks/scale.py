@@ -3,7 +3,7 @@ of ``lax.map`` over a chunk, (bounded memory, one compilation) and sharded over 
 
 A *design* is a particle diameter (m) and packing Θ of tungsten carbide in every hole of
 the paper's beam; its prediction is ζ of modes 1–5 at each of the three measurement
-points, shape (3, 5), from one linearised FRF solve (``pdjax.linear``) and
+points, shape (3, 5), from one linearised FRF solve (``pdjax.model.linear``) and
 ``half_power_fit`` per point and mode, under a ``Closure`` (default: the shipped fit).
 
 * **Chunks.** Designs are evaluated ``chunk`` at a time by one compiled
@@ -32,12 +32,12 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from pdjax import calibration
-from pdjax.beam import paper_beam
-from pdjax.frf import half_power_fit
-from pdjax.linear import linear_frf
-from pdjax.material import TUNGSTEN_CARBIDE
-from pdjax.packing import ParticleBed
+from pdjax.tasks import calibration
+from pdjax.structures.beam import paper_beam
+from pdjax.model.frf import half_power_fit
+from pdjax.model.linear import linear_frf
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
 
 #: The Table-4 sweep: 3 diameters (mm) × 3 packings, each at the 3 measurement points.
 DIAMETERS_MM = (0.1, 0.3, 0.5)
@@ -73,7 +73,7 @@ class Problem(eqx.Module):
 def predict_one(closure, problem: Problem, diameter, packing, spectral=True):
     """ζ of modes 1–5 (those of ``problem.bands``) at measurement points #1–#3, shape (3, 5),
     for one design (traceable); ``spectral`` (static): the lines by eigen-expansion
-    (``pdjax.linear._response``; ~3× faster than the LU route, the same ζ to ~1e-11)."""
+    (``pdjax.model.linear._response``; ~3× faster than the LU route, the same ζ to ~1e-11)."""
     s = calibration.SETTINGS
     system = closure.system(problem.beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, packing))
     frf = linear_frf(system, problem.freqs, force_rms=s["force_rms_n"], band_hz=s["band_hz"],
@@ -82,7 +82,7 @@ def predict_one(closure, problem: Problem, diameter, packing, spectral=True):
                       for m in range(frf.shape[0])])
 
 
-def _batched(closure, problem, diameters, packings):
+def batched(closure, problem, diameters, packings):
     """``predict_one`` over a batch, one design after another (``lax.map``): a ``vmap``
     holds every design's lines at once (~50 MB of 8×8 systems for 9 designs) and ran
     ~1.6× slower per design on CPU."""
@@ -98,9 +98,9 @@ def _compiled(problem, mesh=None):
     key = (id(problem), mesh)
     if key not in _COMPILED:
         if mesh is None:
-            fn = jax.jit(lambda c, d, p: _batched(c, problem, d, p))
+            fn = jax.jit(lambda c, d, p: batched(c, problem, d, p))
         else:
-            fn = jax.jit(jax.shard_map(lambda c, d, p: _batched(c, problem, d, p), mesh=mesh,
+            fn = jax.jit(jax.shard_map(lambda c, d, p: batched(c, problem, d, p), mesh=mesh,
                                        in_specs=(P(), P("batch"), P("batch")), out_specs=P("batch"),
                                        check_vma=False))  # eqx.error_if inside: no varying-axis typing
         _COMPILED[key] = (problem, fn)  # the problem is kept alive with its functions

@@ -27,12 +27,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax._validate import _concrete, check_range, error_if
-from pdjax.beam import EMPTY_BEAM_DAMPING, Beam, free_free_shapes
-from pdjax.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, resting_contact, wall_contacts
-from pdjax.packing import ParticleBed, check_bed_in_hole, layer_spacing
-from pdjax.pressure import GRAVITY
-from pdjax.shear import (
+from pdjax._validate import concrete, check_range, error_if
+from pdjax.structures.beam import EMPTY_BEAM_DAMPING, Beam, free_free_shapes
+from pdjax.bed.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, resting_contact, wall_contacts
+from pdjax.bed.packing import ParticleBed, check_bed_in_hole, layer_spacing
+from pdjax.bed.pressure import GRAVITY
+from pdjax.bed.shear import (
     fill_quadrature,
     relative_slope,
     shear_force_per_length,
@@ -122,13 +122,13 @@ def modal_system(beam: Beam, bed: ParticleBed | None = None, num_modes: int = 8,
     (static); the closure of the bed — ``restitution`` e and modulus ``contact_modulus``
     (Pa) of the particle–wall contacts, ``pressure_scale`` on the granular pressure
     (1 = gravity, eq. 7') — each defaulting to the shipped calibration
-    (``pdjax.calibration.load()``), or with ``calibrated=False`` to ``PHYSICAL_CLOSURE``
+    (``pdjax.tasks.calibration.load()``), or with ``calibrated=False`` to ``PHYSICAL_CLOSURE``
     (e = 0.6, Hertz modulus of the materials, gravity pressure);
     ``shear_nodes`` Gauss points per hole; smoothing of slip rate (m/s) and contact (m);
     ``stick_ratio`` λ: the layers' contacts stick below a slip δ_y = λ s (s the layer
     spacing; ``shear.stick_rate``, docs/MODEL.md §13), default None: pure Coulomb sliding.
     """
-    length = _concrete(beam.length)  # None when the beam is built under tracing (design optimisation)
+    length = concrete(beam.length)  # None when the beam is built under tracing (design optimisation)
     length = math.inf if length is None else float(length)
     check_range(excitation_x, "excitation_x", 0.0, length, unit="m")
     measurement_x = jnp.atleast_1d(jnp.asarray(measurement_x, jnp.float64))
@@ -161,11 +161,11 @@ PHYSICAL_CLOSURE = (0.6, None, 1.0)
 
 def closure_defaults(restitution, contact_modulus, pressure_scale, calibrated=True):
     """Fill the closure parameters left ``None``: from the shipped calibration
-    (``pdjax.calibration.load()``, docs/MODEL.md §13) or, with ``calibrated=False``, from
+    (``pdjax.tasks.calibration.load()``, docs/MODEL.md §13) or, with ``calibrated=False``, from
     ``PHYSICAL_CLOSURE``."""
     given = (restitution, contact_modulus, pressure_scale)
     if calibrated:
-        from pdjax.calibration import load
+        from pdjax.tasks.calibration import load
 
         closure = load()
         defaults = (closure.restitution, closure.contact_modulus, closure.pressure_scale)
@@ -359,7 +359,7 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
     """Integrate the coupled model from rest for ``duration`` s; sample at ``sample_rate`` Hz.
 
     **Arguments:** ``sys`` from ``modal_system``; ``force`` a callable t ↦ N (see
-    ``pdjax.excitation``); ``rtol``, ``atol`` of the adaptive step (Tsit5 by default);
+    ``pdjax.model.excitation``); ``rtol``, ``atol`` of the adaptive step (Tsit5 by default);
     ``max_steps`` (static; default ``default_max_steps``); ``adjoint`` for gradients
     (default diffrax's recursive checkpointing); ``progress`` prints a text progress meter;
     ``throw`` (static) raises on failure, otherwise the failure is only recorded in
@@ -403,7 +403,7 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
                        "duration, looser rtol/atol, or a softer contact_modulus",
                     2: "simulation failed (step size collapsed or non-finite state): loosen rtol/atol, raise "
                        "contact_smoothing or slip_rate_smoothing, or check the inputs"}
-        code = _concrete(status)
+        code = concrete(status)
         if code is not None:  # eager call: raise here, no host callback in the compiled solve
             if int(code) in messages:
                 raise SimulationError(messages[int(code)])

@@ -42,18 +42,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax import design
+from pdjax.tasks import design
 from pdjax._validate import PdjaxInputError
-from pdjax.calibration import SETTINGS
-from pdjax.damping import mode_bands
-from pdjax.design import EPS, Outputs
-from pdjax.frf import half_power_fit
-from pdjax.impact import CONTACT_SMOOTHING
-from pdjax.linear import linear_frf
-from pdjax.material import DIAMETER_RANGE, TUNGSTEN_CARBIDE, Material
-from pdjax.packing import PSI_SETTLED, Hole, ParticleBed, fill_height
-from pdjax.plate import RIGID_BODY_MODES, evaluate, paper_plate
-from pdjax.plate_system import (
+from pdjax.tasks.calibration import SETTINGS
+from pdjax.model.response import mode_bands
+from pdjax.tasks.design import EPS, Outputs
+from pdjax.model.frf import half_power_fit
+from pdjax.bed.impact import CONTACT_SMOOTHING
+from pdjax.model.linear import linear_frf
+from pdjax.bed.material import DIAMETER_RANGE, TUNGSTEN_CARBIDE, Material
+from pdjax.bed.packing import PSI_SETTLED, Hole, ParticleBed, fill_height
+from pdjax.structures.plate import RIGID_BODY_MODES, evaluate, paper_plate
+from pdjax.model.plate_system import (
     EXCITATION_XY,
     MEASUREMENT_XY,
     PLATE_STRUCTURAL_DAMPING,
@@ -64,8 +64,8 @@ from pdjax.plate_system import (
     plate_system,
     resonances,
 )
-from pdjax.pressure import GRAVITY
-from pdjax.simulate import SLIP_RATE_SMOOTHING, ModalSystem, closure_defaults
+from pdjax.bed.pressure import GRAVITY
+from pdjax.model.simulate import SLIP_RATE_SMOOTHING, ModalSystem, closure_defaults
 
 #: Length floor of a fill in the sphere and shear terms (not in the mass), m.
 EXTENT_FLOOR = 1e-6

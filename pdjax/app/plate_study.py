@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from pdjax import io
-from pdjax.study import budget_rows, convergence_figure, read_config, result_csv, run_starts, write_outputs
+from pdjax.app.study import budget_rows, convergence_figure, read_config, result_csv, run_starts, write_outputs
 
 #: Every configuration key: (default, type, lo, hi, unit).
 DEFAULTS = {
@@ -64,7 +64,7 @@ def load_config(path=None, overrides=None):
 
 
 def make_problem(config):
-    from pdjax.plate_design import plate_problem
+    from pdjax.tasks.plate_design import plate_problem
 
     budget = None if config["mass_budget_g"] == -1.0 else config["mass_budget_g"] * 1e-3
     return plate_problem(basis_size=config["basis_size"], num_modes=config["num_modes"],
@@ -84,7 +84,7 @@ def objective_band(config, problem):
 
 
 def make_objective(config, problem):
-    from pdjax import design
+    from pdjax.tasks import design
 
     name = config["objective"]
     point = config["point"] - 1
@@ -103,9 +103,9 @@ def _time_domain(problem, physical, material, value_fn):
     system."""
     import jax.numpy as jnp
 
-    from pdjax import design
-    from pdjax import plate_design as pd
-    from pdjax.damping import frf_damping
+    from pdjax.tasks import design
+    from pdjax.tasks import plate_design as pd
+    from pdjax.model.response import frf_damping
 
     sys = pd.system(physical, problem, material)
     est = frf_damping(sys, modes=5, force_rms=problem.force_rms, band_hz=problem.band_hz,
@@ -126,8 +126,8 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
     result dict (``None`` when ``stop_after`` interrupted it)."""
     import equinox as eqx
 
-    from pdjax import design
-    from pdjax import plate_design as pd
+    from pdjax.tasks import design
+    from pdjax.tasks import plate_design as pd
 
     clock = time.time()
     config = load_config(config_path, overrides)
@@ -181,7 +181,7 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         "structure": "plate",
         "objective": {"name": config["objective"], "sense": sense, "modes": config["modes"], "tau": config["tau"],
                       "band_hz": list(band) if band else None, "point": config["point"]},
-        "route": "calibrated linearised model on the traceable plate system (pdjax.plate_design)",
+        "route": "calibrated linearised model on the traceable plate system (pdjax.tasks.plate_design)",
         "problem": {"mass_budget_kg": problem.mass_budget, "structure_mass_kg": problem.structure_mass,
                     "diameter_range_m": list(problem.diameter_range), "packing_min": problem.packing_min,
                     "min_fill_length_m": problem.min_fill_length, "hole_diameter_m": problem.hole_diameter,
@@ -247,7 +247,7 @@ def _plots(out_dir, record, problem):
     import matplotlib.pyplot as plt
     from matplotlib.colors import Normalize
 
-    from pdjax.plate_system import EXCITATION_XY, MEASUREMENT_XY
+    from pdjax.model.plate_system import EXCITATION_XY, MEASUREMENT_XY
 
     sign = -1 if record["objective"]["sense"] == "max" else 1
     convergence_figure(out_dir, record, f"plate, convergence, objective {record['objective']['name']}",

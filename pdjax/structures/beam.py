@@ -14,8 +14,8 @@ from jaxtyping import Array, Float
 
 from pdjax import paper
 from pdjax._validate import check_range
-from pdjax.material import STEEL, Material
-from pdjax.packing import Hole
+from pdjax.bed.material import STEEL, Material
+from pdjax.bed.packing import Hole
 
 _DATA = paper.load()
 #: The paper's measured natural frequencies of the solid (undrilled) beam, Hz (Section 7.2).

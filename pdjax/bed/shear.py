@@ -28,8 +28,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from pdjax._smooth import smooth_abs, smooth_sign, softplus
-from pdjax.packing import Hole, ParticleBed, chord_width, fill_height, layer_interfaces, layer_spacing
-from pdjax.pressure import GRAVITY, vertical_pressure
+from pdjax.bed.packing import Hole, ParticleBed, chord_width, fill_height, layer_interfaces, layer_spacing
+from pdjax.bed.pressure import GRAVITY, vertical_pressure
 
 #: Default smoothing of |slip| and of the stick threshold, m. Far below the ~1e-10 m slips
 #: of the paper's beam (docs/MODEL.md), so it only removes the kink at zero slip.

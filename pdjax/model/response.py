@@ -8,9 +8,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax.excitation import TEST_BAND_HZ, TEST_FORCE_RMS, BandLimitedRandom
-from pdjax.frf import half_power, half_power_fit, welch_h1
-from pdjax.simulate import ModalSystem, default_max_steps, simulate
+from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS, BandLimitedRandom
+from pdjax.model.frf import half_power, half_power_fit, welch_h1
+from pdjax.model.simulate import ModalSystem, default_max_steps, simulate
 
 
 def mode_bands(frequencies_hz, merge=5e-3):

@@ -56,7 +56,7 @@ def read_config(path, overrides, defaults, choices):
     ``modes`` and ``band_hz`` by their meaning; ``band_hz`` may be [] where its default is).
     **Returns** ``(config, where)``. **Raises** ``ValueError``: one line naming the file, the
     key, the value, the allowed range and the unit."""
-    from pdjax.material import PARTICLE_MATERIALS
+    from pdjax.bed.material import PARTICLE_MATERIALS
 
     where = f"config {path}" if path else "config"
     table = io.read_toml(path) if path is not None else {}
@@ -98,7 +98,7 @@ def load_config(path=None, overrides=None):
     defaults = {**DEFAULTS, "structure": ("beam", str, None, None, "")}
     config, where = read_config(path, overrides, defaults, {**CHOICES, "structure": ("beam", "plate")})
     if config.pop("structure") != "beam":  # not part of the beam's configuration (its hash is unchanged)
-        raise ValueError(f"{where}: a plate configuration is run by pdjax.plate_study")
+        raise ValueError(f"{where}: a plate configuration is run by pdjax.app.plate_study")
     if config["diameter_mm_max"] > config["hole_diameter_mm"] / 5.0:
         raise ValueError(f"{where}: key 'diameter_mm_max' = {config['diameter_mm_max']!r} is outside the allowed "
                          f"range (0, {config['hole_diameter_mm'] / 5.0:g}] mm (a fifth of the hole diameter)")
@@ -106,7 +106,7 @@ def load_config(path=None, overrides=None):
 
 
 def make_problem(config):
-    from pdjax.design import beam_problem
+    from pdjax.tasks.design import beam_problem
 
     return beam_problem(holes=config["holes"], hole_diameter=config["hole_diameter_mm"] * 1e-3,
                         mass_budget_fraction=config["mass_budget_fraction"],
@@ -117,7 +117,7 @@ def make_problem(config):
 
 
 def make_objective(config):
-    from pdjax import design
+    from pdjax.tasks import design
 
     name = config["objective"]
     if name in ("min_damping", "damping_per_mass"):
@@ -136,7 +136,7 @@ PAPER_PACKINGS = (0.5, 0.9, 1.0)
 def paper_physical(problem, diameter_mm, packing):
     import jax.numpy as jnp
 
-    from pdjax.design import Physical
+    from pdjax.tasks.design import Physical
 
     n = problem.holes
     lateral = (jnp.arange(n) - 0.5 * (n - 1)) * 12.5e-3
@@ -149,9 +149,9 @@ def _time_domain(problem, physical, material, value_fn):
     calibration's force level, and the objective's value on that FRF."""
     import jax.numpy as jnp
 
-    from pdjax import design
-    from pdjax.calibration import SETTINGS
-    from pdjax.damping import frf_damping
+    from pdjax.tasks import design
+    from pdjax.tasks.calibration import SETTINGS
+    from pdjax.model.response import frf_damping
 
     sys = design.system(physical, problem, material)
     est = frf_damping(sys, modes=5, force_rms=SETTINGS["force_rms_n"], band_hz=SETTINGS["band_hz"],
@@ -172,13 +172,13 @@ def structure_of(config_path=None, overrides=None):
 def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=print, stop_after=None):
     """Run the configured study and write its outputs to ``out_dir``. **Returns** the result dict
     (``None`` when ``stop_after`` interrupted it). A configuration with ``structure = "plate"``
-    runs the plate study (``pdjax.plate_study``)."""
+    runs the plate study (``pdjax.app.plate_study``)."""
     import equinox as eqx
 
-    from pdjax import design
+    from pdjax.tasks import design
 
     if structure_of(config_path, overrides) == "plate":
-        from pdjax import plate_study
+        from pdjax.app import plate_study
 
         return plate_study.run_study(out_dir, config_path, resume, overrides, progress, stop_after)
     clock = time.time()
@@ -246,7 +246,7 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         **io.provenance(config),
         "objective": {"name": config["objective"], "sense": sense, "modes": config["modes"], "tau": config["tau"],
                       "band_hz": config["band_hz"]},
-        "route": "calibrated linearised model (pdjax.linear, calibration.SETTINGS); check: frf_damping",
+        "route": "calibrated linearised model (pdjax.model.linear, calibration.SETTINGS); check: frf_damping",
         "problem": {"mass_budget_kg": problem.mass_budget, "mass_budget_from_fraction_kg": budget_from_fraction,
                     "structure_mass_kg": problem.structure_mass,
                     "diameter_range_m": list(problem.diameter_range), "packing_min": problem.packing_min,
@@ -269,7 +269,7 @@ def run_starts(out_dir, problem, objective, config, resume, progress, stop_after
     ``out_dir``/checkpoint.npz (a stale one is removed unless ``resume``). **Returns**
     ``(runs, result)``: each run's ``summary(physical, material_name)`` with its start and
     history, and ``design.run``'s result; ``None`` when ``stop_after`` interrupted it."""
-    from pdjax import design
+    from pdjax.tasks import design
 
     os.makedirs(out_dir, exist_ok=True)
     checkpoint = os.path.join(out_dir, "checkpoint.npz")
@@ -383,7 +383,7 @@ def _plots(out_dir, record, problem):
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, Polygon, Rectangle
 
-    from pdjax.packing import fill_height
+    from pdjax.bed.packing import fill_height
 
     convergence_figure(out_dir, record, f"convergence, objective {record['objective']['name']}")
 
@@ -425,7 +425,7 @@ def _plots(out_dir, record, problem):
 def describe(record):
     """A few lines summarising a result record (beam or plate)."""
     if record.get("structure") == "plate":
-        from pdjax.plate_study import describe as plate_describe
+        from pdjax.app.plate_study import describe as plate_describe
 
         return plate_describe(record)
     b, pb = record["optimum"], record["paper_best"]

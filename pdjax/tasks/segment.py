@@ -4,11 +4,11 @@ The wall translates rigidly, z_w(t) = A sin ωt with A = Γg/ω² (Γ the peak w
 acceleration in g). This is the case the DEM reference in ``validation/dem/`` simulates
 particle by particle; here the bed is the beam's own reduced model (docs/MODEL.md §4–5):
 
-* **Impact.** The bed's equivalent spheres (``pdjax.impact.equivalent_spheres``, the same
+* **Impact.** The bed's equivalent spheres (``pdjax.bed.impact.equivalent_spheres``, the same
   function, count and defaults the beam uses) driven by the prescribed wall motion. Under
   uniform wall motion every sphere moves alike, so one sphere is integrated with diffrax
   in the wall's frame, m ü = F(u, u̇) − m g − m ẅ_w, F the bottom-minus-top contact force
-  of ``pdjax.impact.wall_contacts``, for ``cycles`` periods from its gravity-loaded contact,
+  of ``pdjax.bed.impact.wall_contacts``, for ``cycles`` periods from its gravity-loaded contact,
   at rest in the lab frame when the wall starts (z_w = 0, ż_w = Aω, as in the DEM); energies
   are cumulative states (work of the wall F·ẇ_w, damping dissipation, elastic contact
   energy), so the ledger closes to integration accuracy. The dissipation
@@ -16,7 +16,7 @@ particle by particle; here the bed is the beam's own reduced model (docs/MODEL.m
   single periodic orbit; the mean converges).
 * **Shear.** Inter-layer shear is driven by the bending slope (eq. 9'); a rigid transverse
   translation has zero slope, so the shear model gives zero. It is computed through
-  ``pdjax.shear.shear_energy_per_cycle`` with a zero slope amplitude (the smoothing of |slip|
+  ``pdjax.bed.shear.shear_energy_per_cycle`` with a zero slope amplitude (the smoothing of |slip|
   leaves only a ~1e-15-relative residue), not assumed.
 
 Per metre of hole: each of the ``count`` spheres stands for hole_length/count of hole.
@@ -30,18 +30,18 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from pdjax._validate import check_range
-from pdjax.impact import (
+from pdjax.bed.impact import (
     CONTACT_SMOOTHING,
     damping_coefficient,
     equivalent_spheres,
     resting_contact,
     wall_contacts,
 )
-from pdjax.material import STEEL, Material
-from pdjax.packing import Hole, ParticleBed, check_bed_in_hole, particle_mass
-from pdjax.pressure import GRAVITY
-from pdjax.shear import shear_energy_per_cycle
-from pdjax.simulate import closure_defaults
+from pdjax.bed.material import STEEL, Material
+from pdjax.bed.packing import Hole, ParticleBed, check_bed_in_hole, particle_mass
+from pdjax.bed.pressure import GRAVITY
+from pdjax.bed.shear import shear_energy_per_cycle
+from pdjax.model.simulate import closure_defaults
 
 #: Accepted excitation: frequency (Hz) and peak wall acceleration Γ (in g, lower end open).
 FREQUENCY_RANGE = (1.0, 2.0e4)
@@ -111,7 +111,7 @@ def segment_response(bed: ParticleBed, frequency, gamma, hole_diameter=6e-3, wal
                      rtol=1e-8, atol=1e-16, max_steps: int = 400_000, smoothing=CONTACT_SMOOTHING,
                      gravity=GRAVITY):
     """Integrate one equivalent sphere of ``bed`` in a hole vibrated at ``frequency`` (Hz),
-    peak acceleration ``gamma`` g. Defaults as ``pdjax.simulate.modal_system`` and the beam
+    peak acceleration ``gamma`` g. Defaults as ``pdjax.model.simulate.modal_system`` and the beam
     (5 spheres per 0.5 m hole; ``restitution`` and ``contact_modulus`` left ``None`` take the
     shipped calibration, ``closure_defaults``). **Returns**
     ``(spheres, response, amplitude)``: the ``EquivalentSpheres``, a ``SegmentResponse``

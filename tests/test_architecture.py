@@ -1,0 +1,147 @@
+"""The package's layout rules, read from its source (no import of pdjax).
+
+* no import cycle among pdjax modules (lazy imports inside functions included);
+* no single-underscore name of one pdjax module used from another;
+* each subpackage imports only its own layer or lower ones:
+  private leaf modules (``pdjax._*``, ``pdjax.io``) < ``bed`` < ``structures`` < ``model``
+  < ``paper`` < ``tasks`` < ``app``.
+"""
+
+import ast
+import pathlib
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1] / "pdjax"
+#: Layer of each top-level part of the package (a module or a subpackage).
+LAYERS = {"bed": 1, "structures": 2, "model": 3, "paper": 4, "tasks": 5, "app": 6}
+
+
+def module_name(path):
+    parts = list(path.relative_to(ROOT.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def modules():
+    return {module_name(p): p for p in sorted(ROOT.rglob("*.py"))}
+
+
+def layer(name):
+    """Layer of a pdjax module: 0 for the package's own leaf modules, None for ``pdjax`` itself."""
+    parts = name.split(".")
+    if len(parts) == 1:
+        return None
+    return LAYERS.get(parts[1], 0)
+
+
+def resolve(name, known):
+    """The pdjax module ``name`` denotes (a module, or the module defining an imported name)."""
+    while name and name not in known:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def imports(path, known):
+    """(imported module, names used from it, line) for every pdjax import in ``path``.
+
+    ``from pdjax.a import b`` imports module ``pdjax.a.b`` if it exists, else name ``b`` of
+    ``pdjax.a``; attribute uses ``alias._x`` of an imported module count as names used."""
+    tree = ast.parse(path.read_text(), str(path))
+    found, aliases = [], {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0 and (
+                node.module == "pdjax" or node.module.startswith("pdjax.")):
+            for a in node.names:
+                sub = f"{node.module}.{a.name}"
+                if sub in known:
+                    found.append((sub, (), node.lineno))
+                    aliases[a.asname or a.name] = sub
+                else:
+                    found.append((resolve(node.module, known), (a.name,), node.lineno))
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("pdjax"):
+                    found.append((resolve(a.name, known), (), node.lineno))
+                    if a.asname:
+                        aliases[a.asname] = a.name
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
+            found.append((aliases[node.value.id], (node.attr,), node.lineno))
+    return found
+
+
+@pytest.fixture(scope="module")
+def graph():
+    known = modules()
+    return known, {name: imports(path, known) for name, path in known.items()}
+
+
+def test_the_package_has_its_layers(graph):
+    known, _ = graph
+    assert {n.split(".")[1] for n in known if n.count(".") >= 1} >= set(LAYERS)
+
+
+def test_no_import_cycle(graph):
+    known, edges = graph
+    deps = {m: {t for t, _, _ in e if t and t != m and t != "pdjax"} for m, e in edges.items()}
+    state, stack, cycles = {}, [], []
+
+    def visit(m):
+        state[m] = 1
+        stack.append(m)
+        for d in sorted(deps.get(m, ())):
+            if state.get(d) == 1:
+                cycles.append(stack[stack.index(d):] + [d])
+            elif d not in state:
+                visit(d)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(deps):
+        if m not in state:
+            visit(m)
+    assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+
+
+def test_no_private_name_across_modules(graph):
+    _, edges = graph
+    bad = [f"{m}:{line} uses {t}.{n}" for m, e in edges.items() for t, names, line in e for n in names
+           if t != m and n.startswith("_") and not n.startswith("__")]
+    assert not bad, "private names used across modules:\n" + "\n".join(bad)
+
+
+def test_lower_layers_never_import_higher_ones(graph):
+    _, edges = graph
+    bad = []
+    for m, e in edges.items():
+        here = layer(m)
+        for t, _, line in e:
+            there = None if t is None else layer(t)
+            if here is not None and there is not None and there > here:
+                bad.append(f"{m}:{line} (layer {here}) imports {t} (layer {there})")
+            if here is not None and t == "pdjax":  # the package root re-exports: only the app may use it
+                bad.append(f"{m}:{line} imports the package root; import the module that defines the name")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_checks_can_fail(tmp_path):
+    """The reader finds a private name, a cycle and an upward import in a planted package."""
+    pkg = tmp_path / "pdjax"
+    (pkg / "bed").mkdir(parents=True)
+    (pkg / "app").mkdir()
+    for f in ("__init__.py", "bed/__init__.py", "app/__init__.py"):
+        (pkg / f).write_text("")
+    (pkg / "bed" / "a.py").write_text("from pdjax.app.b import _hidden\n")
+    (pkg / "app" / "b.py").write_text("import pdjax.bed.a\n")
+    global ROOT
+    saved, ROOT = ROOT, pkg
+    try:
+        known = modules()
+        edges = {name: imports(path, known) for name, path in known.items()}
+    finally:
+        ROOT = saved
+    assert ("pdjax.app.b", ("_hidden",)) in {(t, n) for t, n, _ in edges["pdjax.bed.a"]}
+    assert layer("pdjax.bed.a") < layer("pdjax.app.b")
+    assert "pdjax.bed.a" in {t for t, _, _ in edges["pdjax.app.b"]}
