@@ -16,7 +16,7 @@ from pdjax import io
 from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
-from pdjax.structures.plate import paper_plate
+from pdjax.paper.specimens import paper_plate
 from pdjax.model.plate_system import (
     POINT_2,
     POINT_4,

@@ -17,9 +17,10 @@ import numpy as np
 import pdjax  # noqa: F401  (switches JAX to float64)
 from pdjax.tasks import calibration
 from pdjax import io
-from pdjax.structures.beam import paper_beam
+from pdjax.paper.specimens import paper_beam
 from pdjax.model.response import frf_damping
-from pdjax.model.linear import linear_damping, linear_frf
+from pdjax.model.response import linear_damping
+from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed, particle_mass
 
@@ -43,8 +44,8 @@ print("shipped closure:", calibration.record()["closure"])
 
 # %%
 modes = 4 if SMALL else 6
-empty = calibration.load().system(beam, None, num_modes=modes)
-filled = calibration.load().system(beam, bed, num_modes=modes)
+empty = calibration.system(calibration.load(), beam, None, num_modes=modes)
+filled = calibration.system(calibration.load(), beam, bed, num_modes=modes)
 print("elastic frequencies (Hz):", np.round(empty.elastic_frequencies_hz(modes), 1))
 
 # %% [markdown]

@@ -20,9 +20,10 @@ import numpy as np
 import pdjax  # noqa: F401
 from pdjax.tasks import calibration
 from pdjax import io
-from pdjax.structures.beam import Beam, Section, paper_beam
-from pdjax.model.response import mode_bands
-from pdjax.model.linear import linear_damping
+from pdjax.structures.beam import Beam, Section
+from pdjax.paper.specimens import paper_beam
+from pdjax.model.bands import mode_bands
+from pdjax.model.response import linear_damping
 from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE
 from pdjax.bed.packing import Hole, ParticleBed
 
@@ -47,7 +48,7 @@ p0 = {
     "force_rms": calibration.SETTINGS["force_rms_n"],
 }
 names = list(p0)
-bands = mode_bands(calibration.load().system(base, None).elastic_frequencies_hz(MODES))
+bands = mode_bands(calibration.system(calibration.load(), base, None).elastic_frequencies_hz(MODES))
 
 
 def zeta(x):
@@ -57,7 +58,7 @@ def zeta(x):
     beam = Beam(0.5, Section(0.05, 0.015, holes), STEEL, scale)
     bed = ParticleBed(TUNGSTEN_CARBIDE, p["diameter"], p["packing"], filling_ratio=p["psi"], friction=p["mu"],
                       wall_friction=p["mu_w"], pressure_coefficient=p["K_a"])
-    sys = calibration.Closure(closure.contact_modulus, p["restitution"], closure.pressure_scale).system(beam, bed)
+    sys = calibration.system(calibration.Closure(closure.contact_modulus, p["restitution"], closure.pressure_scale), beam, bed)
     return linear_damping(sys, modes=MODES, resolution_hz=RESOLUTION, bands=bands, iterations=4,
                           force_rms=p["force_rms"])[1]
 

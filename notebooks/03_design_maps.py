@@ -22,8 +22,8 @@ import numpy as np
 import pdjax  # noqa: F401
 from pdjax.tasks import calibration
 from pdjax import io, paper
-from pdjax.structures.beam import paper_beam
-from pdjax.model.linear import linear_damping
+from pdjax.paper.specimens import paper_beam
+from pdjax.model.response import linear_damping
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 
@@ -31,7 +31,7 @@ SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")
 closure = calibration.load()
 beam = paper_beam()
-bands = calibration._bands(beam)
+bands = calibration.beam_bands(beam)
 
 # %% [markdown]
 # The whole grid in one jitted, vmapped evaluation (`pdjax.tasks.scale.evaluate` chunks and shards
@@ -41,7 +41,7 @@ bands = calibration._bands(beam)
 diameters = np.linspace(0.1, 0.5, 3 if SMALL else 9)
 packings = np.linspace(0.4, 1.0, 3 if SMALL else 7)
 d_grid, p_grid = (a.ravel() for a in np.meshgrid(diameters, packings, indexing="ij"))
-batched = jax.jit(lambda d, p: calibration._predict(closure, d, p, beam, bands))
+batched = jax.jit(lambda d, p: calibration.predict_arrays(closure, d, p, beam, bands))
 zeta = np.asarray(batched(jnp.asarray(d_grid * 1e-3), jnp.asarray(p_grid))).reshape(len(diameters), len(packings), 5)
 print("zeta range per mode:", [(float(zeta[..., k].min()), float(zeta[..., k].max())) for k in range(5)])
 
@@ -76,7 +76,7 @@ offsets = np.linspace(0.0, 3.9e-3, 3 if SMALL else 9)  # 4 mm leaves exactly the
 by_offset = []
 for o in offsets:
     b = paper_beam(modulus_scale=scale, hole_offset=float(o))
-    s = closure.system(b, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0))
+    s = calibration.system(closure, b, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0))
     by_offset.append(np.asarray(linear_damping(s, bands=bands, iterations=4)[1]))
 by_offset = np.array(by_offset)
 fig, ax = plt.subplots(figsize=(6, 4))

@@ -20,7 +20,7 @@ import pdjax  # noqa: F401
 from pdjax import io
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
-from pdjax.structures.plate import paper_plate
+from pdjax.paper.specimens import paper_plate
 from pdjax.model.plate_system import POINT_2, particle_mass, plate_damping, plate_system
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"

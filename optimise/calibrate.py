@@ -7,7 +7,7 @@ particle–wall contacts, their restitution e, the pressure scale of the inter-l
 friction), L-BFGS (optax) on the mean squared log10 error over the 30 visible values of
 Table 4 through the linearised model, Laplace uncertainty, and optionally a refit
 without each of the six visible configurations to predict it (leave-one-out). Same as
-``python -m pdjax.tasks.calibration``.
+``pdjax calibrate``.
 """
 
 import os
@@ -17,7 +17,9 @@ import os
 # still checked in Python.
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 
-from pdjax.tasks.calibration import main  # noqa: E402
+import sys  # noqa: E402
+
+from pdjax.app.cli import main  # noqa: E402
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main(["calibrate", *sys.argv[1:]]))

@@ -32,8 +32,8 @@ import optax
 
 from pdjax.tasks import calibration
 from pdjax import paper
-from pdjax.structures.beam import paper_beam
-from pdjax.model.linear import linear_damping
+from pdjax.paper.specimens import paper_beam
+from pdjax.model.response import linear_damping
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed, layer_spacing
 
@@ -76,7 +76,7 @@ def main():
     if args.loss == "minimax" and args.keys != "all":
         parser.error("--loss minimax compares both sizes: use it with --keys all")
     beam = paper_beam()
-    bands = calibration._bands(beam)
+    bands = calibration.beam_bands(beam)
     table = paper.table4("experiment")
     keys = sorted(table)
     diameters = jnp.array([k[0] * 1e-3 for k in keys])
@@ -94,9 +94,9 @@ def main():
                 ratio = jnp.exp(theta[3])
                 if args.scaling == "constant":  # δ_y fixed: λ = δ_y / s of this bed
                     ratio = ratio / layer_spacing(bed.filling_ratio, 0.5 * bed.diameter)
-                sys = c.system(beam, bed, stick_ratio=ratio)
+                sys = calibration.system(c, beam, bed, stick_ratio=ratio)
             else:
-                sys = c.system(beam, bed)
+                sys = calibration.system(c, beam, bed)
             if args.spread:
                 sys = spread(sys, args.spread, args.sigma if args.sigma is not None else jnp.exp(theta[-1]))
             return linear_damping(sys, resolution_hz=SETTINGS["resolution_hz"], bands=bands,

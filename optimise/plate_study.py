@@ -3,7 +3,8 @@
     python optimise/plate_study.py [--config optimise/plate.toml] [--out out/optimise-plate] [--resume]
 
 Same as ``pdjax optimise --config optimise/plate.toml``; the study itself is
-``pdjax.app.plate_study.run_study`` (docs/MODEL.md §15, "Plate").
+``pdjax.app.study.run_study`` (the one runner of the beam and plate studies; docs/MODEL.md
+§15, "Plate").
 """
 
 import sys

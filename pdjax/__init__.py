@@ -28,7 +28,9 @@ from pdjax.bed.material import (  # noqa: E402
 )
 from pdjax.bed.packing import Hole, ParticleBed  # noqa: E402
 
-__version__ = "0.1.0"
+from pdjax.io import version as _version  # noqa: E402
+
+__version__ = _version()  # pyproject.toml's, read from the installed distribution
 
 __all__ = [
     "ALUMINIUM",

@@ -5,6 +5,8 @@ and the unit. Concrete (non-traced) inputs are checked eagerly in Python so the 
 carries the value; traced inputs are checked with ``eqx.error_if`` at run time.
 """
 
+import contextlib
+import contextvars
 import math
 import warnings
 
@@ -15,24 +17,41 @@ import numpy as np
 
 #: How pdjax's traced (run-time) checks fail: "default" (equinox's, ``EQX_ON_ERROR``:
 #: normally raise through a host callback) or "nan" (no callback: the checked value becomes
-#: NaN). Set with ``traced_checks`` before tracing; the CLI uses "nan" with its persistent
-#: compilation cache, which cannot store executables with host callbacks (pdjax.app.cache).
-_TRACED_ON_ERROR = "default"
+#: NaN). A context variable, not a module global: ``traced_checks_as(mode)`` sets it for a
+#: block and restores it after (the CLI runs a command under "nan" while its persistent
+#: compilation cache is on, which cannot store executables with host callbacks,
+#: pdjax.app.cache). Read when a check is traced.
+_TRACED_ON_ERROR = contextvars.ContextVar("pdjax_traced_checks", default="default")
+
+
+def _checks_mode(mode):
+    if mode not in ("default", "nan"):
+        raise ValueError(f"traced_checks mode = {mode!r} is not one of 'default', 'nan'")
+    return mode
 
 
 def traced_checks(mode=None):
-    """Set (``mode`` "default" or "nan") and/or **return** how traced checks fail."""
-    global _TRACED_ON_ERROR
+    """**Return** how traced checks fail here; with ``mode`` ("default" or "nan"), set it for
+    the rest of the current context first (``traced_checks_as`` sets it for a block only)."""
     if mode is not None:
-        if mode not in ("default", "nan"):
-            raise ValueError(f"traced_checks mode = {mode!r} is not one of 'default', 'nan'")
-        _TRACED_ON_ERROR = mode
-    return _TRACED_ON_ERROR
+        _TRACED_ON_ERROR.set(_checks_mode(mode))
+    return _TRACED_ON_ERROR.get()
+
+
+@contextlib.contextmanager
+def traced_checks_as(mode):
+    """Context manager: traced checks fail as ``mode`` ("default" or "nan") inside the block
+    (for what is traced there), as before it after."""
+    token = _TRACED_ON_ERROR.set(_checks_mode(mode))
+    try:
+        yield mode
+    finally:
+        _TRACED_ON_ERROR.reset(token)
 
 
 def error_if(x, pred, message):
     """``eqx.error_if`` under the mode of ``traced_checks``."""
-    return eqx.error_if(x, pred, message, on_error=_TRACED_ON_ERROR)
+    return eqx.error_if(x, pred, message, on_error=_TRACED_ON_ERROR.get())
 
 
 class PdjaxInputError(ValueError):
@@ -64,12 +83,12 @@ def check_range(x, name, lo=-math.inf, hi=math.inf, unit="", lo_open=False, hi_o
     """
     unit_s = f" {unit}" if unit else " (dimensionless)"
     allowed = _range_text(lo, hi, lo_open, hi_open)
-    concrete = concrete(x)
-    if concrete is not None:
-        bad = ((concrete <= lo) if lo_open else (concrete < lo)) | ((concrete >= hi) if hi_open else (concrete > hi))
-        bad = bad | ~np.isfinite(concrete)
+    value_c = concrete(x)
+    if value_c is not None:
+        bad = ((value_c <= lo) if lo_open else (value_c < lo)) | ((value_c >= hi) if hi_open else (value_c > hi))
+        bad = bad | ~np.isfinite(value_c)
         if bad.any():
-            value = concrete[bad].ravel()[0] if concrete.ndim else float(concrete)
+            value = value_c[bad].ravel()[0] if value_c.ndim else float(value_c)
             value_s = f"{value:g} {unit}" if unit else f"{value:g}"
             raise PdjaxInputError(f"{name} = {value_s} is outside the allowed range {allowed}{unit_s}")
         return jnp.asarray(x, dtype=jnp.float64)

@@ -39,10 +39,18 @@ def config_hash(config):
     return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def provenance(config):
-    from pdjax import __version__
+def version():
+    """pdjax's version: the installed distribution's (``pyproject.toml`` is the one place it is set)."""
+    import importlib.metadata
 
-    return {"pdjax_version": __version__, "config": config, "config_hash": config_hash(config)}
+    try:
+        return importlib.metadata.version("pdjax")
+    except importlib.metadata.PackageNotFoundError:  # source tree on the path, not installed
+        return "unknown"
+
+
+def provenance(config):
+    return {"pdjax_version": version(), "config": config, "config_hash": config_hash(config)}
 
 
 def write_json(path, obj):
@@ -66,17 +74,22 @@ def write_csv(path, header, columns, config=None):
 
 
 def read_toml(path):
-    """The table of the TOML file ``path``; ``ValueError`` naming the file (and, for
-    malformed TOML, the line and column) if it cannot be read."""
+    """The table of the TOML file ``path``; ``PdjaxInputError`` (a ``ValueError``) naming the
+    file (and, for malformed TOML, the line and column) if it cannot be read or parsed,
+    nesting too deep for the parser included."""
     import tomllib
+
+    from pdjax._validate import PdjaxInputError
 
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except OSError as exc:
-        raise ValueError(f"config {path}: cannot read ({exc.strerror})") from None
+        raise PdjaxInputError(f"config {path}: cannot read ({exc.strerror or exc})") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"config {path}: malformed TOML: {exc}") from None
+        raise PdjaxInputError(f"config {path}: malformed TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses once per nested array or inline table
+        raise PdjaxInputError(f"config {path}: malformed TOML: arrays or tables nested too deeply") from None
 
 
 def save_figure(fig, path):

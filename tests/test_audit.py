@@ -8,7 +8,7 @@ import pytest
 
 import pdjax  # noqa: F401
 from pdjax.tasks.audit import audit, modal_amplitude
-from pdjax.structures.beam import paper_beam
+from pdjax.paper.specimens import paper_beam
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 

@@ -2,8 +2,9 @@
 
 Every physical parameter outside its range raises ``PdjaxInputError`` whose message names
 the parameter, shows the offending value, the allowed range and the unit (or
-"(dimensionless)"); a bad choice among strings raises ``ValueError`` naming the parameter,
-the value and the choices. The CLI turns each into one line on stderr and exit status 2.
+"(dimensionless)"); a bad choice among strings raises it too (a ``ValueError``), naming the
+parameter, the value and the choices. The CLI turns each into one line on stderr and exit
+status 2.
 """
 
 import functools
@@ -19,12 +20,14 @@ from pdjax.model import excitation, frf
 from pdjax.bed import impact, packing
 from pdjax.structures import plate
 from pdjax._validate import PdjaxInputError
-from pdjax.structures.beam import Beam, Section, paper_beam
+from pdjax.structures.beam import Beam, Section
+from pdjax.paper.specimens import paper_beam
 from pdjax.app.cli import main
 from pdjax.model.response import frf_damping
 from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE, Material, internal_friction
 from pdjax.bed.packing import Hole, ParticleBed
-from pdjax.model.simulate import modal_system, simulate
+from pdjax.model.system import modal_system
+from pdjax.model.simulate import simulate
 
 NAN = float("nan")
 ND = "(dimensionless)"
@@ -34,6 +37,12 @@ ND = "(dimensionless)"
 
 
 @functools.cache
+def _setup(excitation, measurement=(0.49,)):
+    from pdjax.structures.base import TestSetup
+
+    return TestSetup(jnp.asarray(excitation, jnp.float64), jnp.asarray(measurement, jnp.float64))
+
+
 def _beam():
     return paper_beam()
 
@@ -224,13 +233,13 @@ CASES = [
     ("random-duration-zero", lambda: excitation.BandLimitedRandom(10.0, 6400.0, duration=0.0), PdjaxInputError,
      "duration", "0 s", "(0, inf)", "s"),
     # modal_system and simulate
-    ("modal-excitation-beyond-end", lambda: modal_system(_beam(), None, num_modes=2, excitation_x=0.6),
-     PdjaxInputError, "excitation_x", "0.6 m", "[0, 0.5]", "m"),
-    ("modal-excitation-negative", lambda: modal_system(_beam(), None, num_modes=2, excitation_x=-0.01),
-     PdjaxInputError, "excitation_x", "-0.01 m", "[0, 0.5]", "m"),
+    ("modal-excitation-beyond-end", lambda: modal_system(_beam(), None, num_modes=2, setup=_setup(0.6)),
+     PdjaxInputError, "excitation point", "0.6 m", "[0, 0.5]", "m"),
+    ("modal-excitation-negative", lambda: modal_system(_beam(), None, num_modes=2, setup=_setup(-0.01)),
+     PdjaxInputError, "excitation point", "-0.01 m", "[0, 0.5]", "m"),
     ("modal-measurement-beyond-end",
-     lambda: modal_system(_beam(), None, num_modes=2, measurement_x=(0.1, 0.55)),
-     PdjaxInputError, "measurement_x", "0.55 m", "[0, 0.5]", "m"),
+     lambda: modal_system(_beam(), None, num_modes=2, setup=_setup(0.01, (0.1, 0.55))),
+     PdjaxInputError, "measurement points", "0.55 m", "[0, 0.5]", "m"),
     ("modal-zeta-one", lambda: modal_system(_beam(), None, num_modes=2, zeta=1.0), PdjaxInputError,
      "zeta", "1", "[0, 1)", ND),
     ("modal-zeta-negative", lambda: modal_system(_beam(), None, num_modes=2, zeta=(0.01, -0.01)),
@@ -245,22 +254,22 @@ CASES = [
     ("simulate-sample-rate-zero", lambda: simulate(_empty(), excitation.Harmonic(1.0, 100.0), 0.01, 0.0),
      PdjaxInputError, "sample_rate", "0 Hz", "(0, inf)", "Hz"),
     # FRF and damping extraction: choices and record lengths
-    ("frf-damping-method", lambda: frf_damping(_empty(), method="sine"), ValueError,
+    ("frf-damping-method", lambda: frf_damping(_empty(), method="sine"), PdjaxInputError,
      "method", "'sine'", "'periodic', 'random'", None),
-    ("frf-damping-peak", lambda: _tiny_frf_damping(peak="max"), ValueError,
+    ("frf-damping-peak", lambda: _tiny_frf_damping(peak="max"), PdjaxInputError,
      "peak", "'max'", "'fit', 'lines'", None),
     ("welch-segment-longer-than-record", lambda: frf.welch_h1(jnp.ones(50), jnp.ones(50), 1000.0, 100),
-     ValueError, "segment_length", "100 samples", "[2, 50]", "samples"),
+     PdjaxInputError, "segment_length", "100 samples", "[2, 50]", "samples"),
     ("welch-segment-zero", lambda: frf.welch_h1(jnp.ones(50), jnp.ones(50), 1000.0, 0),
-     ValueError, "segment_length", "0", "50", None),
+     PdjaxInputError, "segment_length", "0", "50", None),
     ("welch-window-choice", lambda: frf.welch_h1(jnp.ones(50), jnp.ones(50), 1000.0, 10, window="hamming"),
-     ValueError, "window", "'hamming'", "'hann', 'boxcar'", None),
+     PdjaxInputError, "window", "'hamming'", "'hann', 'boxcar'", None),
     ("modal-frf-kind-choice",
      lambda: frf.modal_frf(jnp.ones(3), jnp.ones(1), jnp.full(1, 0.01), jnp.ones(1), jnp.ones(1), kind="force"),
-     ValueError, "kind", "'force'", "'displacement'", None),
+     PdjaxInputError, "kind", "'force'", "'displacement'", None),
     ("half-power-fit-kind-choice",
      lambda: frf.half_power_fit(jnp.arange(1.0, 11.0), jnp.ones(10), 2.0, 8.0, kind="jerk"),
-     ValueError, "kind", "'jerk'", "'acceleration'", None),
+     PdjaxInputError, "kind", "'jerk'", "'acceleration'", None),
     ("ring-down-empty-band", lambda: frf.ring_down(jnp.ones(64), 1000.0, 300.0, 100.0), PdjaxInputError,
      "f_hi - f_lo", "-200 Hz", "(0, inf)", "Hz"),
 ]
@@ -289,7 +298,7 @@ def test_bad_input_message(call, exc, name, value, allowed, unit):
     assert pattern.search(message), f"allowed range {pattern.pattern!r} not shown: {message}"
     if unit is not None:
         assert unit in message, f"unit {unit!r} not shown: {message}"
-    if exc is PdjaxInputError:  # the library's one format for range errors
+    if exc is PdjaxInputError and " is not one of " not in message:  # the one format for range errors
         assert re.search(r" = \S+( \S+)? is outside the allowed range [\[(]", message), message
 
 
@@ -311,7 +320,7 @@ def test_frf_damping_validates_peak_before_simulating(monkeypatch):
         raise AssertionError("frf_damping simulated before validating its 'peak' choice")
 
     monkeypatch.setattr(pdjax.model.response, "simulate", no_simulation)
-    with pytest.raises(ValueError, match="peak = 'max'"):
+    with pytest.raises(PdjaxInputError, match="peak = 'max'"):
         pdjax.model.response.frf_damping(_empty(), peak="max")
 
 

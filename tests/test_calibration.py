@@ -13,9 +13,9 @@ import pytest
 
 from pdjax.tasks import calibration
 from pdjax import paper
-from pdjax.structures.beam import paper_beam
+from pdjax.paper.specimens import paper_beam
 from pdjax.model.response import frf_damping
-from pdjax.model.linear import linear_damping
+from pdjax.model.response import linear_damping
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 
@@ -83,7 +83,7 @@ def test_trends_emerge_from_the_calibrated_model(shipped_predictions):
 def test_prediction_gradient_matches_finite_differences():
     key = [(0.5, 0.9)]
     beam = paper_beam()
-    bands = calibration._bands(beam)
+    bands = calibration.beam_bands(beam)
     theta = calibration.to_unconstrained(CLOSURE)
 
     def f(t):
@@ -104,7 +104,7 @@ def test_laplace_covariance_matches_finite_differences():
     differences of ``from_unconstrained``."""
     keys = [(0.5, 0.9)]
     beam = paper_beam()
-    bands = calibration._bands(beam)
+    bands = calibration.beam_bands(beam)
     theta = calibration.to_unconstrained(CLOSURE)
     r, jac, cov = (np.asarray(x) for x in calibration.laplace_covariance(theta, keys))
     data = (jnp.array([0.5e-3]), jnp.array([0.9]), jnp.array([MEASURED[keys[0]]]))
@@ -126,11 +126,11 @@ def test_laplace_covariance_matches_finite_differences():
 _RECOVERY = """
 import json, jax, numpy as np, jax.numpy as jnp
 from pdjax.tasks import calibration
-from pdjax.structures.beam import paper_beam
+from pdjax.paper.specimens import paper_beam
 truth = calibration.Closure(jnp.asarray(2.5e8), jnp.asarray(0.5), jnp.asarray(1.0))
 keys = [(0.1, 1.0), (0.5, 0.5), (0.5, 1.0)]
 beam = paper_beam()
-bands = calibration._bands(beam)
+bands = calibration.beam_bands(beam)
 zeta = np.asarray(jax.jit(lambda c: calibration.predict(c, keys, beam, bands=bands))(truth))  # eagerly: minutes
 assert np.all(np.isfinite(zeta) & (zeta > 0)), zeta
 synthetic = {k: list(map(float, zeta[i])) for i, k in enumerate(keys)}
@@ -164,7 +164,7 @@ def test_linearised_route_agrees_with_the_time_domain_simulation():
     (the spheres stay seated there: docs/MODEL.md §13)."""
     beam = paper_beam()
     s = calibration.SETTINGS
-    sys_ = CLOSURE.system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=4)
+    sys_ = calibration.system(CLOSURE, beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=4)
     _, z_lin = linear_damping(sys_, modes=3, resolution_hz=1.0, force_rms=s["force_rms_n"],
                               iterations=s["iterations"])
     # a short record (one 1 s period after 0.15 s) at the calibration's 1 Hz lines

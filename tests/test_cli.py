@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from pdjax.structures.beam import paper_beam
+from pdjax.paper.specimens import paper_beam
 from pdjax.app.cli import main
 
 
@@ -147,3 +147,194 @@ def test_damping_linear_route_json(capsys):
     data = json.loads(out)
     assert data["route"] == "linear" and [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
     assert all(0.0 < m["zeta"] < 1.0 for m in data["modes"])
+
+
+# --------------------------------------------------------------------------- --config, help, version, calibrate
+
+
+def _code(argv):
+    try:
+        return main(list(argv))
+    except SystemExit as stop:  # argparse errors and --help/--version leave through SystemExit
+        return stop.code
+
+
+@pytest.mark.parametrize("spelling", [["--config={}"], ["--config", "{}"]])
+def test_config_is_applied_whatever_the_spelling(capsys, tmp_path, spelling):
+    """``--config=F`` is ``--config F``: a packing out of range in the file is reported, not ignored."""
+    path = tmp_path / "run.toml"
+    path.write_text("packing = 1.5\n")
+    argv = ["damping", *(a.format(path) for a in spelling), "--json"]
+    code = _code(argv)
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert "packing ratio Theta = 1.5" in err
+
+
+@pytest.mark.parametrize("option", ["--conf", "--confi", "--diameter", "--num-mode"])
+def test_abbreviated_options_are_rejected(capsys, tmp_path, option):
+    path = tmp_path / "run.toml"
+    path.write_text("packing = 1.5\n")
+    code = _code(["damping", option, str(path), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert "unrecognized arguments" in err and option in err
+
+
+@pytest.mark.parametrize("text", ["a = " + "[" * 5000 + "]" * 5000 + "\n", "a = " + "{b = " * 5000 + "1" + "}" * 5000])
+@pytest.mark.parametrize("command", [["damping"], ["simulate", "--quiet", "--out", "/tmp/pdjax-never-written"]])
+def test_deeply_nested_config_is_one_line(tmp_path, text, command):
+    path = tmp_path / "deep.toml"
+    path.write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "pdjax.app.cli", *command, f"--config={path}"], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 2 and proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    assert str(path) in lines[0] and "nested too deeply" in lines[0]
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("frobnicate = 1\n", "unknown key 'frobnicate'"),
+    ("config = 'other.toml'\n", "unknown key 'config'"),
+    ("num_modes = 2.5\n", "key 'num_modes' must be int"),
+    ("empty = 1\n", "key 'empty' must be bool"),
+    ("duration = true\n", "key 'duration' must be float"),
+    ('excitation = "chirp"\n', "key 'excitation' = 'chirp' is not one of"),
+    ("duration = [\n", "malformed TOML"),
+])
+def test_simulate_bad_config_names_file_and_key(capsys, tmp_path, text, needle):
+    path = tmp_path / "sim.toml"
+    path.write_text(text)
+    code = _code(["simulate", "--config", str(path), "--quiet", "--out", str(tmp_path / "never")])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert needle in err and str(path) in err
+    assert not (tmp_path / "never").exists()
+
+
+def test_config_options_come_from_the_parser():
+    from pdjax.app.cli import build_parser, config_options
+
+    parser = build_parser()
+    table = config_options(parser.commands["simulate"])
+    assert table["duration"] == (float, None) and table["num_modes"] == (int, None)
+    assert table["empty"][0] is bool and table["out"] == (str, None)
+    assert table["excitation"] == (str, ("random", "harmonic", "sweep", "impulse"))
+    assert "config" not in table and "help" not in table
+
+
+def test_segment_required_options_from_config_or_flags(capsys, tmp_path, monkeypatch):
+    import pdjax.tasks.segment
+
+    seen = {}
+
+    def fake(bed, frequency, gamma, **kwargs):
+        seen.update(frequency=frequency, gamma=gamma)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(pdjax.tasks.segment, "segment_dissipation", fake)
+    assert _code(["segment", "--gamma", "2"]) == 2
+    assert "required: --frequency-hz" in capsys.readouterr().err
+    path = tmp_path / "seg.toml"
+    path.write_text("frequency_hz = 100.0\ngamma = 3\n")
+    assert _code(["segment", f"--config={path}", "--gamma", "2", "--json"]) == 2
+    assert "stop here" in capsys.readouterr().err
+    assert seen == {"frequency": 100.0, "gamma": 2.0}  # the file's frequency, the flag's gamma
+
+
+def test_version_is_the_installed_distributions(capsys):
+    import importlib.metadata
+
+    import pdjax
+    from pdjax import io
+
+    assert _code(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"pdjax {importlib.metadata.version('pdjax')}"
+    assert pdjax.__version__ == importlib.metadata.version("pdjax") == io.provenance({})["pdjax_version"]
+
+
+def test_every_subcommand_and_option_has_help(capsys):
+    from pdjax.app.cli import build_parser
+
+    parser = build_parser()
+    assert set(parser.commands) >= {"audit", "reproduce", "calibrate", "bench", "damping", "simulate", "segment",
+                                    "optimise", "modes"}
+    for name, command in parser.commands.items():
+        assert command.description, name
+        for action in command.options:
+            assert action.help, (name, action.option_strings)
+        assert _code([name, "--help"]) == 0
+        out = capsys.readouterr().out
+        assert " ".join(command.description.split()[:4]) in " ".join(out.split()), name
+
+
+def test_calibrate_is_a_subcommand_calling_calibration_run(capsys, tmp_path, monkeypatch):
+    from pdjax.tasks import calibration
+
+    calls = []
+
+    def fake_run(out, **kwargs):
+        calls.append((out, kwargs))
+        return {"without": [0.5, 1.0], "closure": {}, "prediction": [0.01] * 5}
+
+    monkeypatch.setattr(calibration, "run", fake_run)
+    assert not hasattr(calibration, "main")
+    start = '{"contact_modulus": 2e8, "restitution": 0.4, "pressure_scale": 1.5}'
+    assert _code(["calibrate", "--without", "0.5,1.0", "--start", start, "--max-steps", "3", "--tol", "1e-5",
+                  "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert json.loads(out.strip().splitlines()[-1])["prediction"] == [0.01] * 5  # what leave_one_out reads
+    assert calls[-1] == ("pdjax/data/calibration.json",
+                         {"leave_one_out_refits": False, "max_steps": 3, "tol": 1e-5, "without": (0.5, 1.0),
+                          "start": {"contact_modulus": 2e8, "restitution": 0.4, "pressure_scale": 1.5},
+                          "progress": calls[-1][1]["progress"]})
+    assert _code(["calibrate", "--leave-one-out", "--out", str(tmp_path / "c.json")]) == 0
+    assert calls[-1][0] == str(tmp_path / "c.json") and calls[-1][1]["leave_one_out_refits"] is True
+    assert calls[-1][1]["without"] is None and calls[-1][1]["max_steps"] == 40
+    for argv, needle in ((["--without", "0.5"], "D_MM,THETA"), (["--start", "[1]"], "JSON object"),
+                         (["--max-steps", "x"], "invalid int")):
+        assert _code(["calibrate", *argv]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and needle in err, err
+
+
+def test_calibration_refits_spawn_the_calibrate_subcommand(monkeypatch):
+    """leave_one_out's refits run ``pdjax calibrate --without`` in fresh processes (no module main)."""
+    import types
+
+    from pdjax.tasks import calibration
+
+    commands = []
+
+    def fake_run(command, **kwargs):
+        commands.append(command)
+        return types.SimpleNamespace(returncode=0, stdout=json.dumps({"prediction": [0.02] * 5}) + "\n", stderr="")
+
+    monkeypatch.setattr(subprocess, "run", fake_run)
+    fit = types.SimpleNamespace(closure=calibration.default_start(), keys=((0.5, 1.0),))
+    assert calibration.leave_one_out(fit) == {(0.5, 1.0): [0.02] * 5}
+    assert commands[0][1:6] == ["-m", "pdjax.app.cli", "--no-cache", "calibrate", "--without"]
+    assert commands[0][6] == "0.5,1.0"
+    from pdjax.app.cli import build_parser  # the spawned command line parses
+
+    args = build_parser().parse_args(commands[0][3:])
+    assert args.func.__name__ == "_calibrate" and args.without == (0.5, 1.0)
+
+
+def test_cli_runs_with_traced_checks_nan_only_while_the_cache_is_on(capsys, monkeypatch, tmp_path):
+    from pdjax._validate import traced_checks
+    from pdjax.app import cli
+
+    seen = []
+    monkeypatch.setattr(cli, "_modes", lambda args: seen.append(traced_checks()))
+    monkeypatch.delenv("PDJAX_NO_CACHE", raising=False)
+    monkeypatch.setenv("PDJAX_CACHE_DIR", str(tmp_path / "cache"))
+    import jax
+
+    before = jax.config.jax_enable_compilation_cache
+    try:
+        assert main(["modes"]) == 0 and main(["--no-cache", "modes"]) == 0
+    finally:
+        jax.config.update("jax_enable_compilation_cache", before)
+    assert seen == ["nan", "default"] and traced_checks() == "default"

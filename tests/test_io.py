@@ -67,3 +67,26 @@ def test_killed_cli_run_leaves_no_torn_result(tmp_path):
             elif name.endswith(".csv"):
                 assert now.count(b"\n") == before.count(b"\n"), f"{name} has a different row count: torn"
             assert len(now) > 0
+
+
+def test_provenance_version_is_the_installed_distributions():
+    import importlib.metadata
+
+    assert io.provenance({})["pdjax_version"] == io.version() == importlib.metadata.version("pdjax")
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("a = " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+    ("a = " + "{b = " * 5000 + "1" + "}" * 5000 + "\n", "nested too deeply"),
+    ("a = [\n", "malformed TOML"),
+])
+def test_read_toml_errors_are_one_input_error(tmp_path, text, needle):
+    from pdjax._validate import PdjaxInputError
+
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(PdjaxInputError) as info:
+        io.read_toml(path)
+    assert needle in str(info.value) and str(path) in str(info.value) and "\n" not in str(info.value)
+    with pytest.raises(PdjaxInputError, match="cannot read"):
+        io.read_toml(tmp_path / "missing.toml")

@@ -9,13 +9,15 @@ import numpy as np
 import pytest
 
 import pdjax  # noqa: F401
-from pdjax.structures.beam import paper_beam
-from pdjax.model.response import mode_bands
+from pdjax.paper.specimens import paper_beam
+from pdjax.model.bands import mode_bands
+from pdjax.structures.base import TestSetup
 from pdjax.model.frf import modal_frf
-from pdjax.model.linear import linear_damping, linear_frf
+from pdjax.model.response import linear_damping
+from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
-from pdjax.model.simulate import modal_system
+from pdjax.model.system import modal_system
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +61,7 @@ def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(b
     bands = mode_bands(modal_system(beam, None, num_modes=5).elastic_frequencies_hz(5))
 
     def zeta(z):
-        sys = modal_system(beam, None, num_modes=5, zeta=z, measurement_x=(0.25,))
+        sys = modal_system(beam, None, num_modes=5, zeta=z, setup=TestSetup(jnp.asarray(0.01), jnp.asarray([0.25])))
         return linear_damping(sys, resolution_hz=1.0, bands=bands)[1]
 
     z = np.array([0.003, 0.0025, 0.0006, 0.0011, 0.0011])

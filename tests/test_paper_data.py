@@ -3,7 +3,7 @@
 import pytest
 
 from pdjax import paper
-from pdjax.structures.beam import EMPTY_BEAM_DAMPING, SOLID_BEAM_FREQUENCIES_HZ
+from pdjax.paper.specimens import EMPTY_BEAM_DAMPING, SOLID_BEAM_FREQUENCIES_HZ
 from pdjax.bed.material import STAINLESS_STEEL, TUNGSTEN_CARBIDE
 
 

@@ -18,9 +18,9 @@ from pdjax.structures.plate import (
     evaluate,
     modes,
     natural_frequencies,
-    paper_plate,
     stiffness_and_mass,
 )
+from pdjax.paper import paper_plate
 
 SIDE, H, RHO, E, NU = 0.3, 13e-3, 7800.0, 2.0e11, 0.3
 #: Free square plate, ν = 0.3, λ = ω a² √(ρh/D), first eight elastic modes (Leissa).

@@ -12,21 +12,29 @@ from conftest import HOLE_RADIUS as R
 
 from pdjax._validate import PdjaxInputError
 from pdjax.app.cli import main
-from pdjax.model.response import mode_bands
+from pdjax.model.bands import mode_bands
 from pdjax.model.frf import modal_frf
-from pdjax.model.linear import linear_damping, linear_frf
+from pdjax.model.response import linear_damping
+from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
-from pdjax.structures.plate import evaluate, evaluate_slopes, modes, paper_plate
-from pdjax.model.plate_system import (
-    EXCITATION_XY,
-    MEASUREMENT_XY,
-    PARTIAL_FRACTION_PRINTED,
-    arrangement_holes,
-    particle_mass,
-    plate_system,
-    resonances,
-)
+from pdjax.structures.plate import evaluate, evaluate_slopes, modes
+from pdjax.paper.specimens import paper_plate
+from pdjax.model.bands import resonances
+from pdjax.paper import PARTIAL_FRACTION_PRINTED, PLATE_SETUP, arrangement
+from pdjax.paper import arrangement_system as plate_system
+from pdjax.structures.base import TestSetup
+from pdjax.structures.plate import mode_coefficients
+
+EXCITATION_XY, MEASUREMENT_XY = np.asarray(PLATE_SETUP.excitation), np.asarray(PLATE_SETUP.measurement)
+
+
+def arrangement_holes(plate, name):
+    """The filled x- and y-holes of an arrangement."""
+    p, filled, _ = arrangement(plate, name)
+    nx = len(p.holes_x)
+    return (tuple(h for h, f in zip(p.holes_x, filled[:nx]) if f),
+            tuple(h for h, f in zip(p.holes_y, filled[nx:]) if f))
 
 N = 8  # Ritz basis (64 functions): enough for the first three modes, fast
 SMALL = {"num_modes": 5, "spheres_per_hole": 2, "shear_nodes": 8}
@@ -84,19 +92,19 @@ def test_particle_mass_is_the_filled_volume(plate, arrangement, paper_kg):
     sys = plate_system(plate, bed(), arrangement, **SMALL)
     holes_x, holes_y = arrangement_holes(plate, arrangement)
     expected = BULK * _union_volume(holes_x, holes_y)
-    assert float(particle_mass(sys)) == pytest.approx(expected, rel=2e-3)
+    assert float(sys.particle_mass) == pytest.approx(expected, rel=2e-3)
     if arrangement == "full":
         assert len(holes_x) == len(holes_y) == 4
-        assert abs(float(particle_mass(sys)) / paper_kg - 1) < 0.03  # measured 671 g
+        assert abs(float(sys.particle_mass) / paper_kg - 1) < 0.03  # measured 671 g
     else:  # three holes each way around the excitation, over 4/5 of their length from its edges
         assert len(holes_x) == len(holes_y) == 3
         for h in holes_x + holes_y:
             assert float(h.fill_start) == 0.0 and float(h.fill_end) == pytest.approx(0.24)
         assert sorted(0.15 + float(h.lateral) for h in holes_x) == pytest.approx([0.06, 0.12, 0.18])
-        assert abs(float(particle_mass(sys)) / paper_kg - 1) < 0.03  # measured 402 g
+        assert abs(float(sys.particle_mass) / paper_kg - 1) < 0.03  # measured 402 g
         # the printed 3/5 cannot hold the measured 402 g (docs/MODEL.md §11)
         printed = plate_system(plate, bed(), arrangement, partial_fraction=PARTIAL_FRACTION_PRINTED, **SMALL)
-        assert float(particle_mass(printed)) < 0.8 * paper_kg
+        assert float(printed.particle_mass) < 0.8 * paper_kg
 
 
 def test_frequencies_drop_by_the_rayleigh_quotient(plate):
@@ -128,7 +136,6 @@ def test_slopes_and_relative_slope_are_derivatives_of_w(plate):
     s = 0.5 * SIDE * (xi + 1.0)
     yh = 0.5 * SIDE + float(hole.lateral)
     all_c = np.asarray(modes(plate)[1])
-    from pdjax.model.plate_system import mode_coefficients
     cc = np.asarray(mode_coefficients(plate, SMALL["num_modes"])[1])
     assert cc.shape == (N * N, 3 + SMALL["num_modes"]) and all_c.shape == (N * N, N * N)
     slope = (np.asarray(evaluate(plate, cc, s + d, yh)[0]) - np.asarray(evaluate(plate, cc, s - d, yh)[0])) / (2 * d)
@@ -176,8 +183,8 @@ def test_unknown_arrangement_names_parameter_value_and_choices(plate, capsys):
     assert main(["damping", "--structure", "plate", "--arrangement", "half", "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "arrangement = 'half'" in err[0] and "'full', 'partial'" in err[0]
-    with pytest.raises(PdjaxInputError, match="excitation_xy x = 0.4 m"):
-        plate_system(plate, None, excitation_xy=(0.4, 0.1))
+    with pytest.raises(PdjaxInputError, match="excitation point x = 0.4 m"):
+        plate_system(plate, None, setup=TestSetup(jnp.asarray((0.4, 0.1)), PLATE_SETUP.measurement))
 
 
 @pytest.mark.slow

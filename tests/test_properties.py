@@ -19,13 +19,16 @@ from hypothesis import strategies as st
 
 import pdjax  # noqa: F401  (float64)
 from pdjax.bed import impact, packing, pressure, shear
-from pdjax.structures.beam import Beam, Section, paper_beam
-from pdjax.model.response import mode_bands
+from pdjax.structures.beam import Beam, Section
+from pdjax.paper.specimens import paper_beam
+from pdjax.model.bands import mode_bands
+from pdjax.structures.base import TestSetup
 from pdjax.model.excitation import Impulse
 from pdjax.model.frf import half_power_fit, modal_frf
 from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE, internal_friction
 from pdjax.bed.packing import PSI_MIN, Hole, ParticleBed
-from pdjax.model.simulate import modal_system, simulate
+from pdjax.model.system import modal_system
+from pdjax.model.simulate import simulate
 
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
@@ -116,7 +119,7 @@ FS = 16384.0
 DURATION = 0.01
 MAX_STEPS = 40_000
 PULSE = Impulse(50.0, 2e-4)
-SMALL = dict(num_modes=2, spheres_per_hole=1, shear_nodes=4, measurement_x=0.49)
+SMALL = dict(num_modes=2, spheres_per_hole=1, shear_nodes=4, setup=TestSetup(jnp.asarray(0.01), jnp.asarray([0.49])))
 
 
 @pytest.fixture(scope="module")
@@ -168,7 +171,7 @@ def test_vanishing_particle_mass_dissipates_nothing(beam, run, d):
 
 
 def test_empty_beam_has_exactly_zero_particle_dissipation(beam, run):
-    r = run(modal_system(beam, None, num_modes=2, measurement_x=0.49))
+    r = run(modal_system(beam, None, num_modes=2, setup=SMALL["setup"]))
     assert float(r.ledger["structural"][-1]) > 0.0
     for name in ("shear", "impact"):
         assert np.all(np.asarray(r.ledger[name]) == 0.0) and np.all(np.asarray(r.power[name]) == 0.0), name
@@ -195,10 +198,10 @@ def test_mirrored_fill_gives_mirrored_response(run, d, x_e, x_m):
     lateral positions changes nothing either."""
     bed = ParticleBed(TUNGSTEN_CARBIDE, d, 1.0)
     kw = dict(num_modes=2, spheres_per_hole=2, shear_nodes=4)
-    left = modal_system(_partly_filled_beam(0.0, 0.2), bed, excitation_x=x_e, measurement_x=x_m, **kw)
-    right = modal_system(_partly_filled_beam(0.3, 0.5), bed, excitation_x=LENGTH - x_e, measurement_x=LENGTH - x_m,
+    left = modal_system(_partly_filled_beam(0.0, 0.2), bed, setup=TestSetup(jnp.asarray(x_e), jnp.atleast_1d(jnp.asarray(x_m))), **kw)
+    right = modal_system(_partly_filled_beam(0.3, 0.5), bed, setup=TestSetup(jnp.asarray(LENGTH - x_e), jnp.atleast_1d(jnp.asarray(LENGTH - x_m))),
                          **kw)
-    flipped = modal_system(_partly_filled_beam(0.0, 0.2, -1.0), bed, excitation_x=x_e, measurement_x=x_m, **kw)
+    flipped = modal_system(_partly_filled_beam(0.0, 0.2, -1.0), bed, setup=TestSetup(jnp.asarray(x_e), jnp.atleast_1d(jnp.asarray(x_m))), **kw)
     # A light tap and a tight tolerance: the spheres' contacts switch identically in both runs,
     # so the difference is round-off and integration error (a 50 N hammer gives ~1e-6 at rtol 1e-9).
     tap = Impulse(5.0, 2e-4)

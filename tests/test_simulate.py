@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 import pdjax  # noqa: F401  (float64)
-from pdjax.structures.beam import paper_beam
+from pdjax.paper.specimens import paper_beam
 from pdjax.model.excitation import BandLimitedRandom, Harmonic, Impulse
 from pdjax.model.frf import half_power, modal_frf, ring_down, welch_h1
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
-from pdjax.model.simulate import default_max_steps, modal_system, simulate
+from pdjax.model.simulate import default_max_steps, simulate
+from pdjax.model.system import modal_system
 
 FS = 16384.0
 ZETA = np.array([0.02, 0.015, 0.01, 0.01, 0.01])
@@ -187,7 +188,8 @@ def test_outputs_are_consistent_derivatives(empty):
 def test_batch_flags_a_failing_member_and_keeps_the_others(beam):
     """Under vmap one member exhausting max_steps is flagged (status 1); the other keeps
     the values of its own single run; nothing is silently NaN."""
-    from pdjax.model.simulate import simulate_batch, stack_systems
+    from pdjax.model.simulate import simulate_batch
+    from pdjax.model.system import stack_systems
 
     bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)  # full packing at the test level: seated, not chaotic
     systems = [modal_system(beam, bed, num_modes=3, spheres_per_hole=2, shear_nodes=8, contact_modulus=e)

@@ -13,13 +13,14 @@ from conftest import central_difference
 
 import pdjax  # noqa: F401  (float64)
 from pdjax._validate import PdjaxInputError
-from pdjax.structures.beam import paper_beam
+from pdjax.paper.specimens import paper_beam
 from pdjax.model.excitation import BandLimitedRandom
 from pdjax.model.linear import _response, linear_frf, linear_response
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 from pdjax.bed.shear import stick_dissipation, stick_rate
-from pdjax.model.simulate import modal_system, simulate
+from pdjax.model.system import modal_system
+from pdjax.model.simulate import simulate
 
 FREQS = jnp.arange(150.0, 2200.0, 1.0)  # modes 1-3 of the beam
 BED = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 0.9)

@@ -8,7 +8,7 @@ Every figure comes from running; each section records the load average when it r
 JSON fields (``--json OUT``; a Markdown table goes to OUT with ``.md``):
 
 * ``schema`` "pdjax-bench/1", ``quick`` (bool), ``machine`` {cpu_model, cores, cpu_affinity,
-  platform, python, jax, jaxlib, equinox, diffrax, numpy, scipy, devices}, ``settings``
+  platform, python, jax, pdjax, jaxlib, equinox, diffrax, numpy, scipy, devices}, ``settings``
   (the calibrated route's SETTINGS, lines, grid of the quick mode);
 * ``results`` {section: {…, "load_average": [1, 5, 15 min]}} with sections
   ``single`` (compile_s, run_s: one design's ζ modes 1–5 at points #1–#3),
@@ -61,7 +61,9 @@ def machine():
             cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
-    versions = {}
+    from pdjax.io import version
+
+    versions = {"pdjax": version()}  # pyproject.toml's, as the installed distribution reports it
     for name in ("jaxlib", "equinox", "diffrax", "numpy", "scipy"):
         try:
             versions[name] = __import__(name).__version__
@@ -323,7 +325,7 @@ def bench_numpy(closure, problem, sweep, single, quick):
     keys = scale.TABLE4_KEYS[-1:] if quick else scale.TABLE4_KEYS[::4]  # 3 designs in full mode
     ours = {k: np.asarray(sweep["zeta"])[scale.TABLE4_KEYS.index(k)] for k in keys}
     out = {"designs": [list(k) for k in keys]}
-    arrays = {k: numpy_system(closure.system(problem.beam, ParticleBed(TUNGSTEN_CARBIDE, k[0] * 1e-3, k[1])))
+    arrays = {k: numpy_system(calibration.system(closure, problem.beam, ParticleBed(TUNGSTEN_CARBIDE, k[0] * 1e-3, k[1])))
               for k in keys}
     for label in PORTS:
         start = time.perf_counter()
@@ -366,11 +368,11 @@ def bench_time_domain(closure, quick):
     if bs is None:
         return {"skipped": "benchmarks/bench_simulate.py not found (installed without the source tree)",
                 "load_average": load_average()}
-    from pdjax.structures.beam import paper_beam
+    from pdjax.paper.specimens import paper_beam
     from pdjax.model.excitation import BandLimitedRandom
 
     duration, ref_duration = (0.02, 0.005) if quick else (0.2, 0.02)
-    system = closure.system(paper_beam(), ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=bs.NUM_MODES)
+    system = calibration.system(closure, paper_beam(), ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=bs.NUM_MODES)
     force = BandLimitedRandom(10.0, 6400.0, duration=1.0, seed=0)
     _, long = bs.run_pdjax(system, force, duration)
     short, short_t = bs.run_pdjax(system, force, ref_duration)

@@ -5,10 +5,11 @@ The CLI keeps XLA executables between runs in ``cache_dir()``:
 ``~/.cache/pdjax/jax``. ``PDJAX_NO_CACHE=1`` or ``pdjax --no-cache …`` turns it off.
 
 JAX does not write executables that contain host callbacks to the cache, and
-``eqx.error_if`` (pdjax's run-time range checks under ``jit``/``vmap``) is one. So with the
-cache on, ``enable`` sets ``pdjax._validate.traced_checks("nan")``: a failing traced check
-then returns NaN instead of calling back to the host (the same as equinox's
-``EQX_ON_ERROR=nan``, for pdjax's checks only). The CLI keeps its clear errors because it
+``eqx.error_if`` (pdjax's run-time range checks under ``jit``/``vmap``) is one. So when
+``enable`` returns a folder (the cache is on), the CLI runs the command under
+``pdjax._validate.traced_checks_as("nan")``: a failing traced check then returns NaN
+instead of calling back to the host (the same as equinox's ``EQX_ON_ERROR=nan``, for
+pdjax's checks only, and for that command only: nothing here sets a global). The CLI keeps its clear errors because it
 validates every input eagerly, in Python, before anything is traced (``check_range`` on
 concrete values, the bed's layer count in ``check_bed_in_hole``, the simulation's status
 after an eager solve), and it reports any non-finite result.
@@ -32,17 +33,14 @@ def disabled(flag=False):
 
 def enable(no_cache=False):
     """Switch the persistent cache on (unless ``disabled(no_cache)``); **returns** its folder
-    or None. Call before the first compilation; it imports jax."""
+    or None. Call before the first compilation; it imports jax. With a folder, trace under
+    ``traced_checks_as("nan")`` for the executables to be cached."""
     if disabled(no_cache):
         import jax
 
         jax.config.update("jax_enable_compilation_cache", False)
         return None
     import jax
-
-    from pdjax._validate import traced_checks
-
-    traced_checks("nan")
 
     path = cache_dir()
     os.makedirs(path, exist_ok=True)

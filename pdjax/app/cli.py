@@ -1,6 +1,7 @@
 """The ``pdjax`` command line. Errors print one line and exit with status 2."""
 
 import argparse
+import math
 import json
 import sys
 
@@ -11,7 +12,7 @@ def _audit(args):
     from pdjax.tasks import calibration
     from pdjax import paper
     from pdjax.tasks.audit import audit
-    from pdjax.structures.beam import paper_beam
+    from pdjax.paper.specimens import paper_beam
     from pdjax.bed.material import TUNGSTEN_CARBIDE
     from pdjax.bed.packing import ParticleBed
     from pdjax.bed.pressure import GRAVITY
@@ -54,141 +55,105 @@ def _bed(args):
     from pdjax.bed.packing import ParticleBed
 
     if args.material not in PARTICLE_MATERIALS:
-        raise ValueError(f"material = {args.material!r} is not one of {sorted(PARTICLE_MATERIALS)}")
+        from pdjax._validate import PdjaxInputError
+
+        raise PdjaxInputError(f"material = {args.material!r} is not one of {sorted(PARTICLE_MATERIALS)}")
     return ParticleBed(PARTICLE_MATERIALS[args.material], args.diameter_mm * 1e-3, args.packing)
 
 
-def _beam_system(args, bed):
-    """The paper's beam under the shipped calibrated closure (``--uncalibrated``: physical one)."""
-    from pdjax.structures.beam import paper_beam
-    from pdjax.model.simulate import modal_system
+def _system(args, bed):
+    """The paper's test on ``--structure`` with ``bed``, under the shipped calibrated closure
+    (``--uncalibrated``: the physical one)."""
+    from pdjax import paper
 
-    if args.structure != "beam":
-        raise ValueError(f"structure = {args.structure!r}: only 'beam' is available for this command")
-    calibrated = not getattr(args, "uncalibrated", False)
-    return modal_system(paper_beam(), bed, num_modes=args.num_modes, calibrated=calibrated)
-
-
-#: Paper's plate in ``pdjax damping``: Ritz basis (as ``pdjax modes``), elastic modes reported.
-PLATE_BASIS, PLATE_MODES, PLATE_MODEL_MODES = 12, 8, 12
-STRUCTURES = ("beam", "plate")
+    return paper.specimen_system(args.structure, bed, args.num_modes, getattr(args, "arrangement", None),
+                                 getattr(args, "partial_fraction", None),
+                                 calibrated=not getattr(args, "uncalibrated", False))
 
 
 def _resolve_structure(args):
-    """Check --structure/--arrangement/--point and fill the per-structure defaults in place."""
-    from pdjax._validate import check_range
-    from pdjax.model.plate_system import ARRANGEMENTS, PARTIAL_FRACTION
+    """Check --structure/--arrangement/--partial-fraction/--point against the specimen's protocol
+    and fill its defaults in place."""
+    from pdjax import paper
+    from pdjax._validate import PdjaxInputError, check_range
 
-    if args.structure not in STRUCTURES:
-        raise ValueError(f"structure = {args.structure!r} is not one of {', '.join(map(repr, STRUCTURES))}")
-    plate = args.structure == "plate"
+    if args.structure not in paper.PROTOCOLS:
+        raise PdjaxInputError(f"structure = {args.structure!r} is not one of "
+                              f"{', '.join(map(repr, paper.SPECIMENS))}")
+    protocol = paper.PROTOCOLS[args.structure]
+    args.num_modes = protocol.model_modes if args.num_modes is None else args.num_modes
     fraction = getattr(args, "partial_fraction", None)
-    if not plate and (args.arrangement is not None or args.point is not None or fraction is not None):
-        raise ValueError("--arrangement, --partial-fraction and --point apply to --structure plate only")
-    if plate:
-        args.arrangement = "full" if args.arrangement is None else args.arrangement
-        if args.arrangement not in ARRANGEMENTS:
-            raise ValueError(f"arrangement = {args.arrangement!r} is not one of {', '.join(map(repr, ARRANGEMENTS))}")
-        if fraction is not None and args.arrangement != "partial":
-            raise ValueError("--partial-fraction applies to --arrangement partial only")
-        if args.arrangement == "partial":
-            args.partial_fraction = PARTIAL_FRACTION if fraction is None else fraction
-            check_range(args.partial_fraction, "partial_fraction", 0.0, 1.0, lo_open=True)
-        args.point = 2 if args.point is None else args.point
-        check_range(args.point, "point", 1, 4)
-    if args.num_modes is None:
-        args.num_modes = PLATE_MODEL_MODES if plate else 6
-    if plate:
-        check_range(args.num_modes, "num_modes", PLATE_MODES, PLATE_BASIS**2 - 3)
-
-
-def _plate_system(args, bed):
-    from pdjax.structures.plate import paper_plate
-    from pdjax.model.plate_system import plate_system
-
-    return plate_system(paper_plate(basis_size=PLATE_BASIS), bed, args.arrangement, num_modes=args.num_modes,
-                        partial_fraction=getattr(args, "partial_fraction", None), calibrated=not args.uncalibrated)
-
-
-def _particle_mass(bed):
-    from pdjax.structures.beam import paper_beam
-    from pdjax.bed.packing import particle_mass
-
-    return 0.0 if bed is None else float(sum(particle_mass(bed, h) for h in paper_beam().section.holes))
+    if not protocol.arrangements:
+        if args.arrangement is not None or args.point is not None or fraction is not None:
+            raise PdjaxInputError("--arrangement, --partial-fraction and --point apply to --structure plate only")
+        return
+    args.arrangement = protocol.arrangements[0] if args.arrangement is None else args.arrangement
+    if args.arrangement not in protocol.arrangements:
+        raise PdjaxInputError(f"arrangement = {args.arrangement!r} is not one of "
+                              f"{', '.join(map(repr, protocol.arrangements))}")
+    if fraction is not None and args.arrangement != "partial":
+        raise PdjaxInputError("--partial-fraction applies to --arrangement partial only")
+    if args.arrangement == "partial":
+        args.partial_fraction = paper.PARTIAL_FRACTION if fraction is None else fraction
+        check_range(args.partial_fraction, "partial_fraction", 0.0, 1.0, lo_open=True)
+    args.point = protocol.default_point if args.point is None else args.point
+    check_range(args.point, "point", 1, protocol.points)
 
 
 def _damping(args):
+    import equinox as eqx
     import numpy as np
 
-    from pdjax import io
+    from pdjax import io, paper
+    from pdjax._validate import check_range
+    from pdjax.model.bands import resonances, search_bands
+    from pdjax.model.response import damping
+    from pdjax.tasks.calibration import SETTINGS
 
     _resolve_structure(args)
     bed = _bed(args)
-    from pdjax._validate import check_range
-    from pdjax.tasks.calibration import SETTINGS
-
     level = SETTINGS["force_rms_n"] if args.force_rms is None else args.force_rms
     check_range(level, "force_rms", 0.0, lo_open=True, unit="N")
-    plate = args.structure == "plate"
-    system = _plate_system(args, bed) if plate else _beam_system(args, bed)
-    count = PLATE_MODES if plate else 5
-    measurement = args.point - 1 if plate else 0
+    protocol = paper.PROTOCOLS[args.structure]
+    count = protocol.reported_modes
+    check_range(args.num_modes, "num_modes", count, protocol.max_modes)
+    system = _system(args, bed)
+    point = protocol.default_point if args.point is None else args.point
+    bands = search_bands(system, count, protocol.band_rule)
     if args.route == "linear":
-        if plate:
-            from pdjax.model.plate_system import plate_damping
-
-            f, z = (np.asarray(a) for a in plate_damping(system, modes=count, measurement=measurement,
-                                                         force_rms=level, iterations=4))
-        else:
-            import equinox as eqx
-
-            from pdjax.model.response import mode_bands
-            from pdjax.model.linear import linear_damping
-
-            # one compiled function (cached between runs), not hundreds of eager op compilations
-            bands = tuple(tuple(float(x) for x in b) for b in mode_bands(system.elastic_frequencies_hz(5)))
-            f, z = (np.asarray(a) for a in eqx.filter_jit(linear_damping)(system, modes=5, force_rms=level,
-                                                                           iterations=4, bands=bands))
-        route = "linear"
+        # one compiled function (cached between runs), not hundreds of eager op compilations
+        result = eqx.filter_jit(damping)(system, "linear", count, point - 1, bands, force_rms=level, iterations=4)
     else:
-        from pdjax.model.response import frf_damping
-
         if not args.json:
             print(f"simulating the paper's {args.structure}, {args.diameter_mm} mm {args.material}, packing "
                   f"{args.packing}: {args.method} excitation, {args.averages} averages at {args.resolution_hz} Hz ...",
                   file=sys.stderr)
-        est = frf_damping(system, modes=count, force_rms=level, resolution_hz=args.resolution_hz,
-                          averages=args.averages, method=args.method, peak=args.peak, seed=args.seed,
-                          measurement=measurement)
-        f, z = np.asarray(est.frequency_hz), np.asarray(est.zeta)
-        route = f"frf-{args.method}-{args.peak}"
+        result = damping(system, "frf", count, point - 1, bands, force_rms=level, resolution_hz=args.resolution_hz,
+                         averages=args.averages, method=args.method, peak=args.peak, seed=args.seed)
+    f, z = (np.asarray(a) for a in result)
+    route = result.route
     bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
-    if bad and not plate:
+    if bad and not protocol.arrangements:
         raise RuntimeError(f"no resonance found for modes {bad}: refine --resolution-hz")
-    if plate:  # an unresolved mode reports its undamped coupled resonance, zeta null
-        from pdjax.model.plate_system import particle_mass, resonances
-
-        f = np.where(np.isfinite(f), f, np.sort(resonances(system, count)))
-        mass = float(particle_mass(system))
-    else:
-        mass = _particle_mass(bed)
+    # an unresolved mode (merged into the spheres' hump) reports its undamped coupled resonance, zeta null
+    f = np.where(np.isfinite(f), f, np.sort(resonances(system, count)))
     out = {
         "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
-        "particle_mass_kg": mass,
+        "particle_mass_kg": float(system.particle_mass),
         "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k]) if np.isfinite(z[k]) else None}
                   for k in range(len(z))],
         "route": route, "material": args.material, "calibrated": not args.uncalibrated,
     }
-    if plate:  # merged resonances (the spheres' hump) have no peak of their own: zeta null
+    if protocol.arrangements:
         out.update({"arrangement": args.arrangement, "measurement_point": args.point, "unresolved_modes": bad})
-    # plate-only options are left out of the beam's configuration (its hash is unchanged)
-    plate_only = ("arrangement", "point", "partial_fraction")
+    # options of other specimens are left out of the configuration (the beam's hash is unchanged)
+    specimen_only = ("arrangement", "point", "partial_fraction")
     out.update(io.provenance({k: v for k, v in vars(args).items()
-                              if k != "func" and not (k in plate_only and v is None)}))
+                              if k != "func" and not (k in specimen_only and v is None)}))
     if args.json:
         print(json.dumps(out))
         return
-    where = f", {args.arrangement} arrangement, point #{args.point}" if plate else ""
+    where = f", {args.arrangement} arrangement, point #{args.point}" if protocol.arrangements else ""
     print(f"{args.structure}{where}: particle mass {out['particle_mass_kg'] * 1e3:.1f} g ({route} route)")
     print(f"{'mode':>4} {'f (Hz)':>9} {'zeta':>9}")
     for m in out["modes"]:
@@ -213,7 +178,11 @@ def _simulate(args):
 
     check_range(args.duration, "duration", 0.0, lo_open=True, unit="s")
     bed = None if args.empty else _bed(args)
-    system = _beam_system(args, bed)
+    if args.structure != "beam":
+        from pdjax._validate import PdjaxInputError
+
+        raise PdjaxInputError(f"structure = {args.structure!r}: only 'beam' is available for this command")
+    system = _system(args, bed)
     kind = args.excitation
     if kind == "random":
         force = excitation.BandLimitedRandom(args.amplitude, args.band_hz, duration=args.duration + 1e-3,
@@ -269,20 +238,21 @@ def _simulate(args):
 
 
 def _reproduce(args):
+    from pdjax._validate import PdjaxInputError
     from pdjax.tasks.reproduce import reproduce
 
     def say(text):
         print(text, file=sys.stderr, flush=True)
 
     if args.leave_one_out and not args.recalibrate:
-        raise ValueError("--leave-one-out refits the closure: use it with --recalibrate")
+        raise PdjaxInputError("--leave-one-out refits the closure: use it with --recalibrate")
     reproduce(args.out, recalibrate=args.recalibrate, leave_one_out=args.leave_one_out,
               progress=None if args.quiet else say)
 
 
 def _segment(args):
     from pdjax import io
-    from pdjax._validate import check_range
+    from pdjax._validate import PdjaxInputError, check_range
     from pdjax.tasks.segment import FREQUENCY_RANGE, GAMMA_RANGE, segment_dissipation
 
     check_range(args.frequency_hz, "frequency", *FREQUENCY_RANGE, unit="Hz")
@@ -293,7 +263,7 @@ def _segment(args):
     modulus = None if args.contact_modulus is None else check_range(args.contact_modulus, "contact modulus", 0.0,
                                                                     lo_open=True, unit="Pa")
     if args.cycles < 10:
-        raise ValueError(f"cycles = {args.cycles} is outside the allowed range [10, inf)")
+        raise PdjaxInputError(f"cycles = {args.cycles} is outside the allowed range [10, inf)")
     bed = _bed(args)
     r = segment_dissipation(bed, args.frequency_hz, args.gamma, hole_diameter=args.hole_diameter_mm * 1e-3,
                             restitution=args.restitution, contact_modulus=modulus, cycles=args.cycles,
@@ -314,6 +284,7 @@ def _segment(args):
 def _optimise(args):
     import os
 
+    from pdjax._validate import PdjaxInputError
     from pdjax.app.study import describe, run_study
 
     def say(text):
@@ -321,7 +292,7 @@ def _optimise(args):
             print(text, file=sys.stderr, flush=True)
 
     if args.config is not None and not os.path.exists(args.config):
-        raise ValueError(f"config {args.config}: cannot read (No such file or directory)")
+        raise PdjaxInputError(f"config {args.config}: cannot read (No such file or directory)")
     record = run_study(args.out, args.config, resume=args.resume, progress=say)
     print(describe(record))
 
@@ -338,26 +309,89 @@ def _bench(args):
 def _modes(args):
     import numpy as np
 
+    from pdjax._validate import PdjaxInputError
+
     if args.count < 1 or args.count > 20:
-        raise ValueError(f"count = {args.count} is outside the allowed range [1, 20]")
-    if args.structure == "beam":
-        from pdjax.structures.beam import paper_beam
+        raise PdjaxInputError(f"count = {args.count} is outside the allowed range [1, 20]")
+    from pdjax import paper
 
-        f = np.asarray(paper_beam().bending_frequencies(args.count))
-    elif args.structure == "plate":
-        from pdjax.structures.plate import elastic_frequencies, paper_plate
-
-        f = np.asarray(elastic_frequencies(paper_plate(basis_size=12), args.count))
-    else:
-        raise ValueError(f"structure = {args.structure!r} is not one of 'beam', 'plate'")
+    structure = paper.specimen(args.structure)
+    f = np.asarray(structure.modes(args.count).omega[structure.rigid_modes:]) / (2.0 * math.pi)
     out = {"structure": args.structure, "frequencies_hz": [float(x) for x in f]}
     print(json.dumps(out) if args.json else "\n".join(f"{k + 1:>3} {x:10.2f} Hz" for k, x in enumerate(f)))
 
 
+def _calibrate(args):
+    from pdjax.tasks import calibration
+
+    def say(text):
+        if not args.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+    result = calibration.run(args.out, leave_one_out_refits=args.leave_one_out, max_steps=args.max_steps,
+                             tol=args.tol, without=args.without, start=args.start, progress=say)
+    if args.without is not None:  # one refit of a leave-one-out: its prediction, the last stdout line
+        print(json.dumps(result))
+
+
+def _pair(text):
+    """``--without D_MM,THETA``: two numbers."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return tuple(float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not D_MM,THETA (two numbers, e.g. 0.5,1.0)") from None
+
+
+def _closure_json(text):
+    """``--start JSON``: an object of the closure's three parameters."""
+    try:
+        value = json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        value = None
+    if not isinstance(value, dict) or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                                              for v in value.values()):
+        raise argparse.ArgumentTypeError(f"{text[:80]!r} is not a JSON object of numbers, e.g. "
+                                         '\'{"contact_modulus": 1.6e8, "restitution": 0.5, "pressure_scale": 1.0}\'')
+    return value
+
+
 class _Parser(argparse.ArgumentParser):
+    """One-line errors (exit 2); no abbreviated long options (``--conf`` is an error, not
+    ``--config``). ``options`` records what ``add_argument`` returned: the table from which
+    ``--config`` keys and their types are checked (``config_options``)."""
+
+    def __init__(self, *args, **kwargs):
+        self.options = []
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *args, **kwargs):
+        action = super().add_argument(*args, **kwargs)
+        self.options.append(action)
+        return action
+
     def error(self, message):  # one line, exit 2
         print(f"{self.prog}: error: {message}", file=sys.stderr)
         raise SystemExit(2)
+
+
+def config_options(parser):
+    """{key: (type, choices)} of the options a ``--config`` file of ``parser``'s command may
+    set: every long option but --help and --config, key its name without ``--`` and with
+    ``_`` for ``-``; a flag (no value) is ``bool``, an option without ``type`` ``str``."""
+    table = {}
+    for action in parser.options:
+        names = [n for n in action.option_strings if n.startswith("--")]
+        if not names or action.dest in ("help", "config") or action.default == argparse.SUPPRESS:
+            continue
+        kind = bool if action.nargs == 0 else (action.type or str)
+        if kind not in (bool, int, float, str):  # parsed from text by its own function: command line only
+            continue
+        table[names[0][2:].replace("-", "_")] = (kind, action.choices)
+    return table
 
 
 def _model_args(p):
@@ -372,18 +406,34 @@ def _model_args(p):
     p.add_argument("--seed", type=int, default=0, help="seed of the random excitation (default 0)")
 
 
+def _command(sub, commands, name, summary, description):
+    """Add subcommand ``name``: ``summary`` in ``pdjax --help``, ``description`` in its own."""
+    p = sub.add_parser(name, help=summary, description=description)
+    commands[name] = p
+    return p
+
+
 def build_parser():
+    from pdjax.io import version
+
     parser = _Parser(prog="pdjax", description="Differentiable particle-damping models.")
-    parser.add_argument("--version", action="version", version="pdjax 0.1.0")
+    parser.add_argument("--version", action="version", version=f"pdjax {version()}",
+                        help="print pdjax's version and exit")
     parser.add_argument("--no-cache", action="store_true",
                         help="no persistent compilation cache (default: on, in $XDG_CACHE_HOME/pdjax/jax or "
                              "~/.cache/pdjax/jax; PDJAX_CACHE_DIR moves it, PDJAX_NO_CACHE=1 turns it off)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    p = sub.add_parser("audit", help="magnitude audit of each damping mechanism on the paper's beam")
+    parser.commands = commands = {}  # name: subcommand parser
+    p = _command(sub, commands, "audit", "magnitude audit of each damping mechanism on the paper's beam",
+                 "Magnitude audit on the paper's beam (tungsten carbide, Θ = 100 %, each measured size): "
+                 "the damping ratio each mechanism alone gives, shear by eq. (9) and the equivalent-sphere "
+                 "absorbers, under the solid contact and the calibrated closure, beside the measured one.")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=_audit)
 
-    p = sub.add_parser("reproduce", help="the paper's beam experiments end to end: Table 4, metric, figures")
+    p = _command(sub, commands, "reproduce", "the paper's beam experiments end to end: Table 4, metric, figures",
+                 "Reproduce the paper's beam experiments: Table 4 predicted beside measured and theory, the "
+                 "error metric, the trends and the figures, written to --out.")
     p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     p.add_argument("--recalibrate", action="store_true", help="refit the closure instead of loading the shipped fit")
     p.add_argument("--leave-one-out", action="store_true",
@@ -391,13 +441,38 @@ def build_parser():
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_reproduce)
 
-    p = sub.add_parser("bench", help="benchmarks: prediction, sweep, gradient, memory, NumPy/SciPy ratio, scaling")
+    p = _command(sub, commands, "calibrate", "refit the bed closure to the visible Table-4 values",
+                 "Fit the closure (contact modulus, restitution, pressure scale) by L-BFGS to the visible "
+                 "Table-4 damping ratios through the linearised model, with its Laplace uncertainty, and write "
+                 "the record (docs/MODEL.md §13). Takes minutes; run with EQX_ON_ERROR=nan, as "
+                 "optimise/calibrate.py and `pdjax reproduce --recalibrate` do.")
+    p.add_argument("--leave-one-out", action="store_true",
+                   help="also refit without each configuration and predict it (each refit in a fresh process)")
+    p.add_argument("--out", default="pdjax/data/calibration.json",
+                   help="where to write the record (default pdjax/data/calibration.json)")
+    p.add_argument("--max-steps", type=int, default=40, help="L-BFGS steps at most (default 40)")
+    p.add_argument("--tol", type=float, default=1e-7, help="stop when the loss improves by less (default 1e-7)")
+    p.add_argument("--without", metavar="D_MM,THETA", type=_pair, default=None,
+                   help="refit without this configuration and print its prediction as JSON (one leave-one-out "
+                        "refit; writes nothing)")
+    p.add_argument("--start", metavar="JSON", type=_closure_json, default=None,
+                   help="starting closure as a JSON object of contact_modulus, restitution, pressure_scale "
+                        "(default: 1.6e8 Pa, 0.5, 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=_calibrate)
+
+    p = _command(sub, commands, "bench", "benchmarks: prediction, sweep, gradient, memory, NumPy/SciPy ratio, scaling",
+                 "Time the prediction, a design sweep and its gradient, memory, the NumPy/SciPy reference "
+                 "loop and the scaling with model size, on this machine.")
     p.add_argument("--json", metavar="OUT", help="write the figures to OUT (JSON) and OUT with .md (table)")
     p.add_argument("--quick", action="store_true", help="tiny mode: reduced grid and sizes (seconds, for tests)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_bench)
 
-    p = sub.add_parser("damping", help="calibrated modal damping ratios of the paper's beam or plate")
+    p = _command(sub, commands, "damping", "calibrated modal damping ratios of the paper's beam or plate",
+                 "Modal damping ratios of the paper's beam (modes 1-5) or plate (modes 1-8) with particle-filled "
+                 "holes, under the calibrated closure: by the linearised model (default) or a simulated test "
+                 "and a fitted H1 FRF. Options may come from --config FILE.toml.")
     _model_args(p)
     p.set_defaults(num_modes=None)
     p.add_argument("--arrangement", default=None,
@@ -423,16 +498,22 @@ def build_parser():
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_damping)
 
-    p = sub.add_parser("simulate", help="time series, FRF and energy ledger of one run, with a plot")
+    p = _command(sub, commands, "simulate", "time series, FRF and energy ledger of one run, with a plot",
+                 "Simulate the paper's beam (empty or particle-filled) in the time domain under one "
+                 "excitation; write timeseries.csv, frf.csv (H1), ledger.json (energy ledger) and frf.png to "
+                 "--out. Options may come from --config FILE.toml.")
     _model_args(p)
     p.add_argument("--empty", action="store_true", help="no particles (the empty drilled beam)")
-    p.add_argument("--excitation", choices=("random", "harmonic", "sweep", "impulse"), default="random")
+    p.add_argument("--excitation", choices=("random", "harmonic", "sweep", "impulse"), default="random",
+                   help="force at the drive point: band-limited random (default), harmonic, linear sweep "
+                        "(--frequency-hz to --f1-hz) or impulse (a hammer test)")
     p.add_argument("--amplitude", type=float, default=10.0, help="force: RMS (random) or peak, N (default 10)")
-    p.add_argument("--frequency-hz", type=float, default=1000.0, help="harmonic frequency / sweep start, Hz")
-    p.add_argument("--f1-hz", type=float, default=6400.0, help="sweep end frequency, Hz")
+    p.add_argument("--frequency-hz", type=float, default=1000.0,
+                   help="harmonic frequency / sweep start, Hz (default 1000)")
+    p.add_argument("--f1-hz", type=float, default=6400.0, help="sweep end frequency, Hz (default 6400)")
     p.add_argument("--band-hz", type=float, default=6400.0, help="random excitation band, Hz (default 6400)")
     p.add_argument("--duration", type=float, default=0.5, help="simulated time, s (default 0.5)")
-    p.add_argument("--sample-rate", type=float, default=16384.0, help="output sample rate, Hz")
+    p.add_argument("--sample-rate", type=float, default=16384.0, help="output sample rate, Hz (default 16384)")
     p.add_argument("--resolution-hz", type=float, default=4.0, help="FRF line spacing, Hz (default 4)")
     p.add_argument("--out", default="out/simulate", help="output folder (default out/simulate)")
     p.add_argument("--max-steps", type=int, default=None,
@@ -440,15 +521,21 @@ def build_parser():
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_simulate)
 
-    p = sub.add_parser("segment", help="dissipation per cycle per metre of a hole segment whose wall is vibrated "
-                                      "across the hole (reduced model; DEM reference in validation/dem)")
-    p.add_argument("--config", metavar="FILE.toml", help="TOML file of option values")
+    p = _command(sub, commands, "segment", "dissipation per cycle per metre of a hole segment whose wall is "
+                                            "vibrated across the hole (reduced model; DEM reference in validation/dem)",
+                 "Dissipation per cycle per metre of a particle-filled hole segment whose wall is vibrated "
+                 "harmonically across the hole (reduced model; the DEM reference is in validation/dem). "
+                 "Options may come from --config FILE.toml.")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="TOML file of option values (keys as the long options, with _ for -); flags override it")
     p.add_argument("--diameter-mm", type=float, default=0.5, help="particle diameter, mm (default 0.5)")
     p.add_argument("--packing", type=float, default=1.0, help="volumetric packing ratio Θ in (0, 1] (default 1)")
     p.add_argument("--material", default="tungsten_carbide",
                    help="tungsten_carbide (default), stainless_steel or aluminium")
-    p.add_argument("--frequency-hz", type=float, required=True, help="wall vibration frequency f, Hz")
-    p.add_argument("--gamma", type=float, required=True, help="peak wall acceleration Γ = A(2πf)²/g")
+    p.add_argument("--frequency-hz", type=float, default=None,
+                   help="wall vibration frequency f, Hz (required: here or in --config)")
+    p.add_argument("--gamma", type=float, default=None,
+                   help="peak wall acceleration Γ = A(2πf)²/g (required: here or in --config)")
     p.add_argument("--hole-diameter-mm", type=float, default=6.0, help="hole diameter, mm (default 6)")
     p.add_argument("--restitution", type=float, default=None,
                    help="restitution of the particle-wall contacts (default: the calibrated closure)")
@@ -457,8 +544,12 @@ def build_parser():
     p.add_argument("--cycles", type=int, default=120, help="periods simulated; the last half is averaged")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_segment)
+    p.needs = ("frequency_hz", "gamma")  # required, from the command line or --config
 
-    p = sub.add_parser("optimise", help="gradient-based design of the beam's (default) or plate's particle dampers")
+    p = _command(sub, commands, "optimise", "gradient-based design of the beam's (default) or plate's particle dampers",
+                 "Gradient-based design of the particle dampers of the paper's beam (default) or plate: a "
+                 "study configured by a TOML file, with checkpoints; writes result.json, result.csv and "
+                 "figures to --out.")
     p.add_argument("--config", metavar="FILE.toml", default=None,
                    help="study configuration (keys and defaults: optimise/beam.toml; structure = \"plate\": "
                         "optimise/plate.toml)")
@@ -467,70 +558,58 @@ def build_parser():
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_optimise, own_config=True)
 
-    p = sub.add_parser("modes", help="natural frequencies of the drilled structure with empty holes")
+    p = _command(sub, commands, "modes", "natural frequencies of the drilled structure with empty holes",
+                 "Natural frequencies of the paper's drilled beam or plate with empty holes.")
     p.add_argument("--structure", default="beam", help="beam (the paper's test beam) or plate (its test plate)")
     p.add_argument("--count", type=int, default=5, help="number of elastic modes (default 5)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_modes)
     return parser
 
 
-def _apply_config(parser, argv):
-    """Load ``--config FILE.toml`` (if given) as defaults of the chosen subcommand.
+def apply_config(parser, args, argv):
+    """``args`` (``argv`` parsed by ``parser``) with ``--config FILE.toml`` applied, whatever
+    spelling argparse accepted (``--config F``, ``--config=F``): the file's values become the
+    command's defaults and ``argv`` is parsed again, so the flags on the command line override
+    them. A command with ``own_config`` (optimise) reads its file itself. **Raises**
+    ``PdjaxInputError`` naming the file and the key."""
+    command = parser.commands.get(args.command)
+    if command is None:
+        return args
+    if getattr(args, "config", None) is not None and not getattr(args, "own_config", False):
+        from pdjax.app.config import read_options
 
-    Errors name the file and the key (or the line and column, for malformed TOML).
-    """
-    if "--config" not in argv or argv.index("--config") + 1 >= len(argv):
-        return
-    path = argv[argv.index("--config") + 1]
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices.get(_command(argv))
-    if sub is None or sub.get_default("own_config"):  # optimise reads its own study configuration
-        return
-    from pdjax.io import read_toml
-
-    table = read_toml(path)
-    actions = {a.dest: a for a in sub._actions if a.dest not in ("help", "config", "func")}
-    values = {}
-    for key, value in table.items():
-        if key not in actions:
-            raise ValueError(f"config {path}: unknown key {key!r} (allowed: {', '.join(sorted(actions))})")
-        action = actions[key]
-        kind = action.type or (bool if isinstance(action, argparse._StoreTrueAction) else str)
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
-            raise ValueError(f"config {path}: key {key!r} must be {kind.__name__}, got {value!r}")
-        if action.choices is not None and value not in action.choices:
-            raise ValueError(f"config {path}: key {key!r} = {value!r} is not one of {sorted(action.choices)}")
-        values[key] = value
-    sub.set_defaults(**values)
-
-
-def _command(argv):
-    """The subcommand in ``argv`` (the first word that is not an option)."""
-    return next((a for a in argv if not a.startswith("-")), None)
+        command.set_defaults(**read_options(args.config, config_options(command)))
+        args = parser.parse_args(argv)
+    missing = [name for name in getattr(command, "needs", ()) if getattr(args, name) is None]
+    if missing:
+        command.error("the following arguments are required: "
+                      + ", ".join("--" + name.replace("_", "-") for name in missing))
+    return args
 
 
 def main(argv=None):
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        _apply_config(parser, argv)
-    except ValueError as exc:
-        print(f"pdjax {_command(argv)}: error: {exc}", file=sys.stderr)
-        return 2
     args = parser.parse_args(argv)
+    try:
+        args = apply_config(parser, args, argv)
+    except ValueError as exc:  # PdjaxInputError: the --config file, one line naming it and the key
+        print(f"pdjax {args.command}: error: {exc}", file=sys.stderr)
+        return 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    from pdjax.app import cache
-    from pdjax._validate import traced_checks
+    import contextlib
 
-    previous = traced_checks()
+    from pdjax.app import cache
+    from pdjax._validate import traced_checks_as
+
     try:
-        cache.enable(args.no_cache)
-        args.func(args)
-    except Exception as exc:  # one line, no traceback
+        # with the cache on, no host callbacks (cannot be cached): for this command only
+        with traced_checks_as("nan") if cache.enable(args.no_cache) else contextlib.nullcontext():
+            args.func(args)
+    except Exception as exc:  # one line, no traceback; PdjaxInputError (bad input) among them
         text = str(exc).strip()
         message = _first_meaningful_line(text) if text else type(exc).__name__
         if message.startswith("simulation") and hasattr(args, "packing"):  # name the failing configuration
@@ -538,8 +617,6 @@ def main(argv=None):
                         f"diameter_mm={args.diameter_mm}, packing={args.packing}]")
         print(f"pdjax {args.command}: error: {message}", file=sys.stderr)
         return 2
-    finally:
-        traced_checks(previous)  # the command's setting ends with it (main may be called in-process)
     return 0
 
 

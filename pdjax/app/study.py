@@ -1,10 +1,22 @@
-"""The beam design study behind ``pdjax optimise`` and ``optimise/beam_study.py``.
+"""The design study behind ``pdjax optimise``: one runner for the beam and the plate.
 
-Configuration: a flat TOML table (``optimise/beam.toml`` lists every key with its default,
-``DEFAULTS`` here); a bad key or value is one line naming the key, the value and the allowed
-range. Outputs in ``--out``: ``result.json`` and ``result.csv`` (design, objective, every
-constraint with its margin, per-mode damping on both routes, the paper's configurations),
-``convergence.png``, ``design.png``, and ``checkpoint.npz`` (``--resume`` continues from it).
+A study is a flat TOML table (``optimise/beam.toml``, ``optimise/plate.toml``: every key with
+its default); ``structure = "beam" | "plate"`` (default "beam") picks the design space, once
+(``STUDIES``); everything else is common: the checked configuration (one line naming the
+key, the value and the allowed range on a bad one), the paper's configurations evaluated on
+the same route and objective, the optimiser driver (``pdjax.tasks.design.run``: seeded starts
+per material, checkpoints, ``--resume``), the time-domain check of the optimum, and the
+outputs in ``--out``: ``result.json`` and ``result.csv`` (design, objective, every constraint
+with its margin, per-mode damping, the paper's configurations), ``convergence.png``,
+``design.png``, and ``checkpoint.npz``.
+
+* beam: the paper's steel beam, holes placed (offset, lateral) and filled (diameter,
+  material, Θ and fill extent per hole) under a particle-mass budget (a fraction of the
+  beam's mass, and with ``match_paper_mass`` at most the mass of the paper's best tested
+  configuration within it); the paper's nine configurations (Table 4) for comparison.
+* plate: the paper's plate, its eight holes filled (diameter, material, Θ and fill extent
+  per hole) under a particle-mass budget (default: the paper's arrangement 2, 401.6 g); the
+  paper's two arrangements (WC 0.5 mm, Θ = 1) for comparison.
 """
 
 import dataclasses
@@ -15,24 +27,18 @@ import time
 import numpy as np
 
 from pdjax import io
+from pdjax.app.config import read_config
 
-#: Every configuration key, its default and how it is checked: (default, type, lo, hi, unit).
-DEFAULTS = {
-    "holes": (3, int, 1, 6, ""),
-    "hole_diameter_mm": (6.0, float, 1.0, 13.0, "mm"),
+#: The objectives a configuration may name, and the optimisers.
+CHOICES = {"objective": ("min_damping", "damping_per_mass", "peak_accelerance", "rms_accelerance"),
+           "method": ("adam", "lbfgs")}
+#: Keys of every study: (default, type, lo, hi, unit); each structure adds its own.
+COMMON = {
     "materials": (["tungsten_carbide", "stainless_steel", "aluminium"], list, None, None, ""),
-    "mass_budget_fraction": (0.15, float, 0.0, 1.0, ""),
     "diameter_mm_min": (0.1, float, 0.05, 1.0, "mm"),
     "diameter_mm_max": (0.5, float, 0.05, 1.0, "mm"),
-    "packing_min": (0.5, float, 0.05, 0.99, ""),
-    "min_fill_length_mm": (50.0, float, 1.0, 500.0, "mm"),
-    "max_offset_mm": (-1.0, float, -1.0, 7.0, "mm"),  # -1: as far as the walls allow
-    "objective": ("min_damping", str, None, None, ""),
-    "modes": ([1, 2, 3, 4, 5], list, 1, 5, ""),
     "tau": (0.05, float, 1e-4, 1.0, ""),
-    "band_hz": ([250.0, 5000.0], list, 0.0, 6400.0, "Hz"),
     "method": ("adam", str, None, None, ""),
-    "steps": (30, int, 1, 10000, ""),
     "starts": (2, int, 1, 100, ""),
     "seed": (0, int, 0, 2**31 - 1, ""),
     "learning_rate": (0.3, float, 1e-6, 10.0, ""),
@@ -40,126 +46,475 @@ DEFAULTS = {
     "checkpoint_every": (5, int, 1, 10000, ""),
     "shear_nodes": (24, int, 2, 64, ""),
     "time_domain": (True, bool, None, None, ""),
-    "match_paper_mass": (True, bool, None, None, ""),
 }
-CHOICES = {"objective": ("min_damping", "damping_per_mass", "peak_accelerance", "rms_accelerance"),
-           "method": ("adam", "lbfgs")}
 
 
-def _range(lo, hi, unit):
-    return f"[{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
+def _finite(values):
+    return [float(v) if math.isfinite(float(v)) else None for v in values]
 
 
-def read_config(path, overrides, defaults, choices):
-    """``defaults`` ({key: (default, type, lo, hi, unit)}) updated by the TOML file at ``path``
-    and ``overrides``, every value checked (``choices`` {key: allowed values}; ``materials``,
-    ``modes`` and ``band_hz`` by their meaning; ``band_hz`` may be [] where its default is).
-    **Returns** ``(config, where)``. **Raises** ``ValueError``: one line naming the file, the
-    key, the value, the allowed range and the unit."""
-    from pdjax.bed.material import PARTICLE_MATERIALS
-
-    where = f"config {path}" if path else "config"
-    table = io.read_toml(path) if path is not None else {}
-    table.update(overrides or {})
-    config = {k: v[0] for k, v in defaults.items()}
-    for key, value in table.items():
-        if key not in defaults:
-            raise ValueError(f"{where}: unknown key {key!r} (allowed: {', '.join(sorted(defaults))})")
-        default, kind, lo, hi, unit = defaults[key]
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
-            raise ValueError(f"{where}: key {key!r} must be {kind.__name__}, got {value!r}")
-        if kind in (int, float) and not (lo <= value <= hi):
-            raise ValueError(f"{where}: key {key!r} = {value!r} is outside the allowed range {_range(lo, hi, unit)}")
-        if key in choices and value not in choices[key]:
-            raise ValueError(f"{where}: key {key!r} = {value!r} is not one of {list(choices[key])}")
-        if key == "materials" and (not value or any(m not in PARTICLE_MATERIALS for m in value)):
-            raise ValueError(f"{where}: key 'materials' = {value!r} must be a non-empty list of "
-                             f"{sorted(PARTICLE_MATERIALS)}")
-        if key in ("modes", "band_hz") and not (key == "band_hz" and value == [] == default):
-            number = int if key == "modes" else int | float
-            bad = [x for x in value if isinstance(x, bool) or not isinstance(x, number) or not lo <= x <= hi]
-            if bad or not value or (key == "band_hz" and (len(value) != 2 or value[0] >= value[1])):
-                shape = "[lo, hi] with lo < hi" if key == "band_hz" else "a non-empty list of mode numbers"
-                raise ValueError(f"{where}: key {key!r} = {value!r} must be {shape} in {_range(lo, hi, unit)}")
-        config[key] = value
-    if config["diameter_mm_min"] >= config["diameter_mm_max"]:
-        raise ValueError(f"{where}: key 'diameter_mm_min' = {config['diameter_mm_min']!r} must be below "
-                         f"'diameter_mm_max' = {config['diameter_mm_max']!r}")
-    return config, where
-
-
-def load_config(path=None, overrides=None):
-    """``DEFAULTS`` updated by the TOML file at ``path`` and ``overrides``; every value checked.
-
-    **Raises** ``ValueError`` with one line naming the file, the key, the value and the range.
-    """
-    defaults = {**DEFAULTS, "structure": ("beam", str, None, None, "")}
-    config, where = read_config(path, overrides, defaults, {**CHOICES, "structure": ("beam", "plate")})
-    if config.pop("structure") != "beam":  # not part of the beam's configuration (its hash is unchanged)
-        raise ValueError(f"{where}: a plate configuration is run by pdjax.app.plate_study")
-    if config["diameter_mm_max"] > config["hole_diameter_mm"] / 5.0:
-        raise ValueError(f"{where}: key 'diameter_mm_max' = {config['diameter_mm_max']!r} is outside the allowed "
-                         f"range (0, {config['hole_diameter_mm'] / 5.0:g}] mm (a fifth of the hole diameter)")
-    return config
-
-
-def make_problem(config):
-    from pdjax.tasks.design import beam_problem
-
-    return beam_problem(holes=config["holes"], hole_diameter=config["hole_diameter_mm"] * 1e-3,
-                        mass_budget_fraction=config["mass_budget_fraction"],
-                        diameter_range=(config["diameter_mm_min"] * 1e-3, config["diameter_mm_max"] * 1e-3),
-                        packing_min=config["packing_min"], min_fill_length=config["min_fill_length_mm"] * 1e-3,
-                        max_offset=None if config["max_offset_mm"] < 0 else config["max_offset_mm"] * 1e-3,
-                        shear_nodes=config["shear_nodes"])
-
-
-def make_objective(config):
+def make_objective(config, band, point):
+    """The configured objective ``(value_fn, sense)``: ``modes`` and ``tau`` for the damping
+    objectives, ``band`` (Hz) and ``point`` (index) for the accelerance ones."""
     from pdjax.tasks import design
 
     name = config["objective"]
     if name in ("min_damping", "damping_per_mass"):
         return design.OBJECTIVES[name](modes=tuple(config["modes"]), tau=config["tau"])
     if name == "peak_accelerance":
-        return design.peak_accelerance(band=tuple(config["band_hz"]))
-    return design.rms_accelerance(band=tuple(config["band_hz"]))
+        return design.peak_accelerance(band=band, point=point)
+    return design.rms_accelerance(band=band, point=point)
 
 
-#: The paper's tested beam configurations (Table 4): particle sizes (mm) × packing ratios,
-#: every hole filled over its full length, holes at lateral −12.5, 0, 12.5 mm on the mid-plane.
-PAPER_SIZES_MM = (0.1, 0.3, 0.5)
-PAPER_PACKINGS = (0.5, 0.9, 1.0)
-
-
-def paper_physical(problem, diameter_mm, packing):
+def time_domain(space, physical, material, value_fn):
+    """ζ of modes 1–5 (None where unresolved), their frequencies, the objective's value and
+    the ``Outputs`` on the time-domain route: the simulated test (diffrax, ``frf_damping``:
+    random force at the space's level, H1 at its measurement point, fitted half-power) of the
+    same system the optimiser differentiates (``space.system``)."""
     import jax.numpy as jnp
 
-    from pdjax.tasks.design import Physical
-
-    n = problem.holes
-    lateral = (jnp.arange(n) - 0.5 * (n - 1)) * 12.5e-3
-    return Physical(jnp.asarray(diameter_mm * 1e-3), jnp.full(n, packing), jnp.zeros(n), jnp.full(n, problem.length),
-                    jnp.zeros(n), lateral, jnp.asarray(1.0))
-
-
-def _time_domain(problem, physical, material, value_fn):
-    """ζ of modes 1–5 by the time-domain simulation + H1 + fitted half-power at the
-    calibration's force level, and the objective's value on that FRF."""
-    import jax.numpy as jnp
-
-    from pdjax.tasks import design
-    from pdjax.tasks.calibration import SETTINGS
     from pdjax.model.response import frf_damping
+    from pdjax.tasks.design import Outputs
 
-    sys = design.system(physical, problem, material)
-    est = frf_damping(sys, modes=5, force_rms=SETTINGS["force_rms_n"], band_hz=SETTINGS["band_hz"],
-                      resolution_hz=SETTINGS["resolution_hz"], measurement=problem.measurement)
-    out = design.Outputs(est.zeta, est.frequency_hz, jnp.asarray(est.freqs), jnp.asarray(est.frf)[None],
-                         design.particle_mass(physical, problem, material), jnp.asarray(problem.structure_mass),
-                         physical)
-    return np.asarray(est.zeta), np.asarray(est.frequency_hz), float(value_fn(out))
+    sys = space.system(physical, material)
+    est = frf_damping(sys, modes=5, force_rms=space.force_rms, band_hz=space.band_hz,
+                      resolution_hz=space.resolution_hz, measurement=space.measurement)
+    points = sys.phi_measure.shape[1]
+    frf = jnp.full((points, est.freqs.shape[0]), jnp.nan + 0j).at[space.measurement].set(est.frf)
+    out = Outputs(est.zeta, est.frequency_hz, jnp.asarray(est.freqs), frf, space.particle_mass(physical, material),
+                  jnp.asarray(space.structure_mass), physical)
+    return _finite(est.zeta), [float(x) for x in est.frequency_hz], float(value_fn(out)), out
+
+
+def _beam_csv(path, record):
+    buf, w = result_csv(record)
+    best = record["optimum"]
+    name = record["objective"]["name"]
+    for key, unit in (("diameter", "m"), ("packing", ""), ("fill_start", "m"), ("fill_end", "m"), ("offset", "m"),
+                      ("lateral", "m"), ("mass_scale", "")):
+        values = best["physical"][key]
+        for i, v in enumerate(values if isinstance(values, list) else [values]):
+            w.writerow(["design", key if not isinstance(values, list) else f"{key}[{i}]", f"{v:.10g}", "", "", unit,
+                        ""])
+    w.writerow(["objective", record["objective"]["name"], f"{best['objective']:.10g}", "", "", "", ""])
+    if "objective_time_domain" in best:
+        w.writerow(["objective", name + " (time domain)", f"{best['objective_time_domain']:.10g}", "", "", "", ""])
+    w.writerow(["objective", "paper best " + name, f"{record['paper_best']['objective']:.10g}", "", "", "", ""])
+    w.writerow(["objective", "improvement factor", f"{record['improvement_factor']:.6g}", "", "", "", ""])
+    if record["improvement_factor_time_domain"] is not None:
+        w.writerow(["objective", "paper best " + name + " (time domain)",
+                    f"{record['paper_best']['objective_time_domain']:.10g}", "", "", "", ""])
+        w.writerow(["objective", "improvement factor (time domain)", f"{record['improvement_factor_time_domain']:.6g}",
+                    "", "", "", ""])
+    budget_rows(w, record)
+    for k in range(5):
+        w.writerow(["zeta_linear", f"mode {k + 1}", f"{best['zeta_linear'][k]:.6g}", "", "", "", ""])
+        if "zeta_time_domain" in best:
+            w.writerow(["zeta_time_domain", f"mode {k + 1}", f"{best['zeta_time_domain'][k]:.6g}", "", "", "", ""])
+    io.write_text(path, buf.getvalue())
+
+
+def _beam_plots(out_dir, record, space):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    from pdjax.bed.packing import fill_height
+
+    convergence_figure(out_dir, record, f"convergence, objective {record['objective']['name']}")
+
+    best = record["optimum"]
+    p = best["physical"]
+    mm = 1e3
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6.5), gridspec_kw={"height_ratios": [1.3, 1]})
+    a1.add_patch(Rectangle((-space.width / 2 * mm, -space.height / 2 * mm), space.width * mm,
+                           space.height * mm, fc="0.85", ec="k"))
+    for i in range(space.holes):
+        a1.add_patch(Circle((p["lateral"][i] * mm, p["offset"][i] * mm), space.radius * mm, fc="w", ec="k"))
+        # the bed: the circular segment of height H(Θ) from the hole's bottom
+        height = float(fill_height(p["packing"][i], space.radius))
+        half = np.arccos(np.clip(1.0 - height / space.radius, -1.0, 1.0))  # from the bottom point
+        t = -math.pi / 2 + np.linspace(-half, half, 60)
+        a1.add_patch(Polygon(np.stack([p["lateral"][i] + space.radius * np.cos(t),
+                                       p["offset"][i] + space.radius * np.sin(t)], axis=1) * mm,
+                             closed=True, fc="tab:orange", ec="none", alpha=0.7))
+        a1.text(p["lateral"][i] * mm, p["offset"][i] * mm, f"Θ={p['packing'][i]:.2f}", ha="center", va="center",
+                fontsize=8)
+    a1.set_xlim(-space.width / 2 * mm - 2, space.width / 2 * mm + 2)
+    a1.set_ylim(-space.height / 2 * mm - 2, space.height / 2 * mm + 2)
+    a1.set_aspect("equal")
+    a1.set_xlabel("lateral (mm)")
+    a1.set_ylabel("height (mm)")
+    a1.set_title(f"optimised section: {best['material']}, d = {p['diameter'] * mm:.3f} mm, "
+                 f"{best['particle_mass_kg'] * 1e3:.1f} g (bed: filled segment at Θ)")
+    for i in range(space.holes):
+        a2.barh(i, (p["fill_end"][i] - p["fill_start"][i]) * mm, left=p["fill_start"][i] * mm, color="tab:orange")
+        a2.barh(i, space.length * mm, left=0, fill=False, ec="k")
+    a2.set_yticks(range(space.holes), [f"hole {i}" for i in range(space.holes)])
+    a2.set_xlabel("position along the beam (mm)")
+    a2.set_title("fill extents")
+    fig.tight_layout()
+    io.save_figure(fig, os.path.join(out_dir, "design.png"))
+    plt.close(fig)
+
+
+def _beam_describe(record):
+    b, pb = record["optimum"], record["paper_best"]
+    lines = [f"optimum ({b['material']}): {record['objective']['name']} = {b['objective']:.5g} (linear)"
+             + (f", {b['objective_time_domain']:.5g} (time domain)" if "objective_time_domain" in b else ""),
+             f"  particle mass {b['particle_mass_kg'] * 1e3:.1f} g of budget "
+             f"{record['problem']['mass_budget_kg'] * 1e3:.1f} g;"
+             f" constraints all satisfied: {record['all_constraints_satisfied']} (min margin "
+             f"{min(c['margin'] for c in b['constraints']):.3g})",
+             f"paper's best within budget: {pb['diameter_mm']} mm, Θ = {pb['packing']}: {pb['objective']:.5g}"
+             + (f" (time domain {pb['objective_time_domain']:.5g})" if "objective_time_domain" in pb else "")
+             + f", {pb['particle_mass_kg'] * 1e3:.1f} g",
+             f"improvement factor {record['improvement_factor']:.3f} (linear)"
+             + (f", {record['improvement_factor_time_domain']:.3f} (time domain)"
+                if record.get("improvement_factor_time_domain") is not None else "")]
+    return "\n".join(lines)
+
+
+def _plate_csv(path, record):
+    buf, w = result_csv(record)
+    best = record["optimum"]
+    name = record["objective"]["name"]
+    labels = [f"x{i}" for i in range(4)] + [f"y{i}" for i in range(4)]
+    for key, unit in (("diameter", "m"), ("packing", ""), ("fill_start", "m"), ("fill_end", "m"),
+                      ("mass_scale", "")):
+        values = best["physical"][key]
+        if isinstance(values, list):
+            for label, v in zip(labels, values):
+                w.writerow(["design", f"{key}[{label}]", f"{v:.10g}", "", "", unit, ""])
+        else:
+            w.writerow(["design", key, f"{values:.10g}", "", "", unit, ""])
+    w.writerow(["objective", name, f"{best['objective']:.10g}", "", "", "", ""])
+    for k, p in record["paper_arrangements"].items():
+        w.writerow(["objective", f"{p['name']} {name} ({p['particle_mass_kg'] * 1e3:.1f} g)",
+                    f"{p['objective']:.10g}", "", "", "", ""])
+        w.writerow(["objective", f"improvement factor over {p['name']}", f"{record['improvement_factor'][k]:.6g}",
+                    "", "", "", ""])
+        if record["improvement_factor_time_domain"] is not None:
+            w.writerow(["objective", f"{p['name']} {name} (time domain)", f"{p['objective_time_domain']:.10g}",
+                        "", "", "", ""])
+            w.writerow(["objective", f"improvement factor over {p['name']} (time domain)",
+                        f"{record['improvement_factor_time_domain'][k]:.6g}", "", "", "", ""])
+    if "objective_time_domain" in best:
+        w.writerow(["objective", name + " (time domain)", f"{best['objective_time_domain']:.10g}", "", "", "", ""])
+        for k, z in enumerate(best["zeta_time_domain"]):
+            w.writerow(["zeta_time_domain", f"mode {k + 1}", "unresolved" if z is None else f"{z:.6g}", "", "", "",
+                        ""])
+    budget_rows(w, record)
+    for k, (z, f) in enumerate(zip(best["zeta"], best["frequency_hz"])):
+        w.writerow(["zeta", f"mode {k + 1} ({f:.1f} Hz)", "unresolved" if z is None else f"{z:.6g}", "", "", "", ""])
+    for p in record["paper_arrangements"].values():
+        for k, z in enumerate(p["zeta"]):
+            w.writerow([f"zeta {p['name']}", f"mode {k + 1}", "unresolved" if z is None else f"{z:.6g}", "", "", "",
+                        ""])
+    io.write_text(path, buf.getvalue())
+
+
+def _plate_plots(out_dir, record, space):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import Normalize
+
+    from pdjax.model.plate_system import EXCITATION_XY, MEASUREMENT_XY
+
+    sign = -1 if record["objective"]["sense"] == "max" else 1
+    convergence_figure(out_dir, record, f"plate, convergence, objective {record['objective']['name']}",
+                       [(sign * math.log(p["objective"]), "k" if k == "partial" else "0.5", f"paper {p['name']}")
+                        for k, p in record["paper_arrangements"].items()])
+
+    mm, side = 1e3, space.length
+    norm = Normalize(space.packing_min if space.packing_min < 1 else 0.0, 1.0)
+    cmap = plt.get_cmap("viridis")
+    panels = [("optimum", record["optimum"]), ("paper", record["paper_arrangements"]["partial"])]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.6))
+    for a, (kind, s) in zip(axes, panels):
+        p = s["physical"]
+        a.add_patch(plt.Rectangle((0, 0), side * mm, side * mm, fc="0.92", ec="k"))
+        n = space.holes_per_direction
+        for i, lateral in enumerate(space.laterals):
+            c = (0.5 * side + lateral) * mm
+            lo, hi = p["fill_start"][i] * mm, p["fill_end"][i] * mm
+            line = dict(color="0.6", lw=1)
+            if i < n:  # along x
+                a.plot([0, side * mm], [c, c], **line)
+                if hi > lo:
+                    a.plot([lo, hi], [c, c], color=cmap(norm(p["packing"][i])), lw=6, solid_capstyle="butt")
+                    a.text(0.5 * (lo + hi), c + 5, f"Θ {p['packing'][i]:.2f}", ha="center", fontsize=7)
+            else:
+                a.plot([c, c], [0, side * mm], **line)
+                if hi > lo:
+                    a.plot([c, c], [lo, hi], color=cmap(norm(p["packing"][i])), lw=6, solid_capstyle="butt")
+                    a.text(c + 4, 0.5 * (lo + hi), f"Θ {p['packing'][i]:.2f}", rotation=90, va="center", fontsize=7)
+        a.plot(*(np.asarray(EXCITATION_XY) * mm), "r*", ms=12, label="excitation")
+        for k, (x, y) in enumerate(MEASUREMENT_XY):
+            a.plot(x * mm, y * mm, "ks" if k == space.measurement else "k.", ms=6)
+            a.text(x * mm + 4, y * mm + 4, f"#{k + 1}", fontsize=8)
+        a.set_xlim(-5, side * mm + 5)
+        a.set_ylim(-5, side * mm + 5)
+        a.set_aspect("equal")
+        a.set_xlabel("x (mm)")
+        a.set_ylabel("y (mm)")
+        title = (f"optimum: {s['material']}, d = {p['diameter'] * mm:.3f} mm" if kind == "optimum"
+                 else f"paper's {s['name']}: WC, d = 0.5 mm")
+        a.set_title(f"{title}\n{s['particle_mass_kg'] * 1e3:.1f} g, {record['objective']['name']} = "
+                    f"{s['objective']:.4g}", fontsize=9)
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes, shrink=0.7, label="packing ratio Θ")
+    fig.suptitle("fill extents per hole (bars; holes start at x = 0 / y = 0)")
+    io.save_figure(fig, os.path.join(out_dir, "design.png"))
+    plt.close(fig)
+
+
+def _plate_describe(record):
+    """A few lines summarising a plate result record."""
+    b = record["optimum"]
+    name = record["objective"]["name"]
+    lines = [f"plate optimum ({b['material']}, d = {b['physical']['diameter'] * 1e3:.3f} mm): {name} = "
+             f"{b['objective']:.5g}",
+             f"  particle mass {b['particle_mass_kg'] * 1e3:.1f} g of budget "
+             f"{record['problem']['mass_budget_kg'] * 1e3:.1f} g; constraints all satisfied: "
+             f"{record['all_constraints_satisfied']} (min margin {min(c['margin'] for c in b['constraints']):.3g})"]
+    td = record.get("improvement_factor_time_domain")
+    if td is not None:
+        lines[0] += f", {b['objective_time_domain']:.5g} (time domain)"
+    for k, p in record["paper_arrangements"].items():
+        lines.append(f"paper's {p['name']}, {p['particle_mass_kg'] * 1e3:.1f} g: {p['objective']:.5g}; "
+                     f"improvement factor {record['improvement_factor'][k]:.3f}"
+                     + (f", {td[k]:.3f} (time domain)" if td is not None else ""))
+    return "\n".join(lines)
+
+
+class BeamStudy:
+    """The beam's study: keys (``DEFAULTS``), space, references (the paper's nine tested
+    configurations, WC, full-length fills), record fields and outputs."""
+
+    name = "beam"
+    DEFAULTS = {
+        "holes": (3, int, 1, 6, ""),
+        "hole_diameter_mm": (6.0, float, 1.0, 13.0, "mm"),
+        "materials": COMMON["materials"],
+        "mass_budget_fraction": (0.15, float, 0.0, 1.0, ""),
+        "diameter_mm_min": COMMON["diameter_mm_min"],
+        "diameter_mm_max": COMMON["diameter_mm_max"],
+        "packing_min": (0.5, float, 0.05, 0.99, ""),
+        "min_fill_length_mm": (50.0, float, 1.0, 500.0, "mm"),
+        "max_offset_mm": (-1.0, float, -1.0, 7.0, "mm"),  # -1: as far as the walls allow
+        "objective": ("min_damping", str, None, None, ""),
+        "modes": ([1, 2, 3, 4, 5], list, 1, 5, ""),
+        "tau": COMMON["tau"],
+        "band_hz": ([250.0, 5000.0], list, 0.0, 6400.0, "Hz"),
+        "method": COMMON["method"],
+        "steps": (30, int, 1, 10000, ""),
+        **{k: COMMON[k] for k in ("starts", "seed", "learning_rate", "start_scale", "checkpoint_every",
+                                  "shear_nodes", "time_domain")},
+        "match_paper_mass": (True, bool, None, None, ""),
+    }
+    #: The paper's tested beam configurations (Table 4): particle sizes (mm) × packing ratios,
+    #: every hole filled over its full length, holes at lateral −12.5, 0, 12.5 mm on the mid-plane.
+    PAPER_SIZES_MM = (0.1, 0.3, 0.5)
+    PAPER_PACKINGS = (0.5, 0.9, 1.0)
+    route = "calibrated linearised model (pdjax.model.linear, calibration.SETTINGS); check: frf_damping"
+
+    def check(self, config, where):
+        # the beam's configuration keeps no ``structure`` key (its hash predates the key)
+        config.pop("structure")
+        if config["diameter_mm_max"] > config["hole_diameter_mm"] / 5.0:
+            raise ValueError(f"{where}: key 'diameter_mm_max' = {config['diameter_mm_max']!r} is outside the "
+                             f"allowed range (0, {config['hole_diameter_mm'] / 5.0:g}] mm (a fifth of the hole "
+                             "diameter)")
+
+    def space(self, config, progress):
+        from pdjax.tasks.design import beam_space
+
+        return beam_space(holes=config["holes"], hole_diameter=config["hole_diameter_mm"] * 1e-3,
+                          mass_budget_fraction=config["mass_budget_fraction"],
+                          diameter_range=(config["diameter_mm_min"] * 1e-3, config["diameter_mm_max"] * 1e-3),
+                          packing_min=config["packing_min"], min_fill_length=config["min_fill_length_mm"] * 1e-3,
+                          max_offset=None if config["max_offset_mm"] < 0 else config["max_offset_mm"] * 1e-3,
+                          shear_nodes=config["shear_nodes"])
+
+    def band(self, config, space):
+        return tuple(config["band_hz"])
+
+    def point(self, config):
+        return 0
+
+    def damping(self, space, physical, material, out):
+        return {"zeta_linear": np.asarray(out.zeta).tolist(),
+                "frequency_hz_linear": np.asarray(out.frequency_hz).tolist()}
+
+    def references(self, space, summary, config, sign, progress):
+        """The paper's nine configurations; the best within the budget, whose mass becomes
+        the budget with ``match_paper_mass`` (equal or lower mass). **Returns** ``(refs, space)``."""
+        paper = []
+        for d_mm in self.PAPER_SIZES_MM:
+            for packing in self.PAPER_PACKINGS:
+                s = summary(space.paper_physical(d_mm, packing), "tungsten_carbide")
+                s.update(diameter_mm=d_mm, packing=packing, within_budget=s["particle_mass_kg"] <= space.mass_budget)
+                paper.append(s)
+        eligible = [p for p in paper if p["within_budget"]]
+        if not eligible:
+            raise ValueError(f"no configuration of the paper is within the mass budget {space.mass_budget:g} kg "
+                             "(raise mass_budget_fraction)")
+        best = min(eligible, key=lambda s: sign * s["objective"])
+        progress(f"paper's best within the budget: {best['diameter_mm']} mm, Theta {best['packing']}, "
+                 f"objective {best['objective']:.6g}, mass {best['particle_mass_kg']:.4f} kg")
+        refs = {"all": paper, "best": best, "budget_from_fraction": space.mass_budget}
+        if config["match_paper_mass"]:
+            space = dataclasses.replace(space, mass_budget=min(space.mass_budget, best["particle_mass_kg"]))
+            progress(f"mass budget set to the paper's best configuration's mass: {space.mass_budget:.6g} kg")
+        return refs, space
+
+    def optimum(self, run):
+        return {k: v for k, v in run.items() if k not in ("start", "history")}
+
+    def checked(self, refs):
+        return [refs["best"]]
+
+    def improvement(self, refs, factor):
+        return factor(refs["best"])
+
+    def objective_record(self, config, space, sense):
+        return {"name": config["objective"], "sense": sense, "modes": config["modes"], "tau": config["tau"],
+                "band_hz": config["band_hz"]}
+
+    def problem_record(self, space, refs):
+        return {"mass_budget_kg": space.mass_budget, "mass_budget_from_fraction_kg": refs["budget_from_fraction"],
+                "structure_mass_kg": space.structure_mass,
+                "diameter_range_m": list(space.diameter_range), "packing_min": space.packing_min,
+                "min_fill_length_m": space.min_fill_length, "max_offset_m": space.max_offset,
+                "hole_diameter_m": space.hole_diameter, "holes": space.holes}
+
+    write_csv = staticmethod(_beam_csv)
+    plots = staticmethod(_beam_plots)
+    describe = staticmethod(_beam_describe)
+
+    def record(self, head, refs, improvement, improvement_td, tail):
+        return {**head, "paper_best": refs["best"], "improvement_factor": improvement,
+                "improvement_factor_time_domain": improvement_td,
+                "paper_configurations": [{k: v for k, v in p.items() if k not in ("constraints", "physical")}
+                                         for p in refs["all"]], **tail}
+
+
+class PlateStudy:
+    """The plate's study: keys (``DEFAULTS``), space, references (the paper's arrangements 1
+    "full" and 2 "partial", WC 0.5 mm, Θ = 1), record fields and outputs."""
+
+    name = "plate"
+    DEFAULTS = {
+        "materials": COMMON["materials"],
+        "mass_budget_g": (-1.0, float, -1.0, 5000.0, "g"),  # -1: the paper's arrangement 2 (401.6 g)
+        "diameter_mm_min": COMMON["diameter_mm_min"],
+        "diameter_mm_max": COMMON["diameter_mm_max"],
+        "packing_min": (0.5, float, 0.05, 1.0, ""),
+        "min_fill_length_mm": (0.0, float, 0.0, 299.0, "mm"),
+        "objective": ("rms_accelerance", str, None, None, ""),
+        "modes": ([2, 3, 4], list, 1, 5, ""),
+        "tau": COMMON["tau"],
+        "band_hz": ([], list, 0.0, 6400.0, "Hz"),  # []: modes 2-8 (from mode 2's band to the lines' top)
+        "point": (2, int, 1, 4, ""),
+        "method": COMMON["method"],
+        "steps": (80, int, 1, 10000, ""),
+        **{k: COMMON[k] for k in ("starts", "seed", "learning_rate", "start_scale", "checkpoint_every")},
+        "basis_size": (12, int, 6, 14, ""),
+        "num_modes": (12, int, 8, 40, ""),
+        "spheres_per_hole": (5, int, 1, 20, ""),
+        "shear_nodes": COMMON["shear_nodes"],
+        "resolution_hz": (1.0, float, 0.25, 5.0, "Hz"),
+        "time_domain": COMMON["time_domain"],
+    }
+    ARRANGEMENT_NAMES = {"full": "arrangement 1 (full)", "partial": "arrangement 2 (partial)"}
+    route = "calibrated linearised model on the traceable plate system (pdjax.tasks.design.plate)"
+
+    def check(self, config, where):
+        budget = config["mass_budget_g"]
+        if budget != -1.0 and budget <= 0.0:
+            raise ValueError(f"{where}: key 'mass_budget_g' = {budget!r} is outside the allowed range (0, 5000] g "
+                             "(or -1: the paper's arrangement 2)")
+
+    def space(self, config, progress):
+        from pdjax.tasks.design import plate_space
+
+        progress("plate problem: modes of the empty drilled plate, bands from the full arrangement ...")
+        budget = None if config["mass_budget_g"] == -1.0 else config["mass_budget_g"] * 1e-3
+        return plate_space(basis_size=config["basis_size"], num_modes=config["num_modes"],
+                           spheres_per_hole=config["spheres_per_hole"], shear_nodes=config["shear_nodes"],
+                           resolution_hz=config["resolution_hz"], measurement=config["point"] - 1,
+                           diameter_range=(config["diameter_mm_min"] * 1e-3, config["diameter_mm_max"] * 1e-3),
+                           packing_min=config["packing_min"], min_fill_length=config["min_fill_length_mm"] * 1e-3,
+                           mass_budget=budget)
+
+    def band(self, config, space):
+        """The accelerance objectives' band, Hz: ``band_hz``, or modes 2–8 (mode 2's band's
+        lower edge to the lines' top, past the empty plate's mode 8)."""
+        if config["band_hz"]:
+            return tuple(float(x) for x in config["band_hz"])
+        return float(space.bands[0][1]), float(space.freqs[-1])
+
+    def point(self, config):
+        return config["point"] - 1
+
+    def damping(self, space, physical, material, out):
+        f8, z8 = space.report_damping(physical, material, out.accelerance)
+        return {"zeta": _finite(z8), "frequency_hz": [float(x) for x in f8],
+                "zeta_traced_modes_1_5": _finite(out.zeta)}
+
+    def references(self, space, summary, config, sign, progress):
+        from pdjax.tasks.design import PAPER_DIAMETER, PAPER_PACKING
+
+        paper = {}
+        for arrangement in ("full", "partial"):
+            s = summary(space.paper_physical(arrangement), "tungsten_carbide")
+            s.update(arrangement=arrangement, name=self.ARRANGEMENT_NAMES[arrangement],
+                     diameter_mm=PAPER_DIAMETER * 1e3, packing=PAPER_PACKING,
+                     within_budget=s["particle_mass_kg"] <= space.mass_budget)
+            paper[arrangement] = s
+            progress(f"paper's {s['name']}: objective {s['objective']:.6g}, mass {s['particle_mass_kg'] * 1e3:.1f} g")
+        progress(f"mass budget {space.mass_budget * 1e3:.2f} g")
+        return paper, space
+
+    def optimum(self, run):
+        return run
+
+    def checked(self, refs):
+        return list(refs.values())
+
+    def improvement(self, refs, factor):
+        return {k: factor(p) for k, p in refs.items()}
+
+    def objective_record(self, config, space, sense):
+        band = self.band(config, space) if "accelerance" in config["objective"] else None
+        return {"name": config["objective"], "sense": sense, "modes": config["modes"], "tau": config["tau"],
+                "band_hz": list(band) if band else None, "point": config["point"]}
+
+    def problem_record(self, space, refs):
+        return {"mass_budget_kg": space.mass_budget, "structure_mass_kg": space.structure_mass,
+                "diameter_range_m": list(space.diameter_range), "packing_min": space.packing_min,
+                "min_fill_length_m": space.min_fill_length, "hole_diameter_m": space.hole_diameter,
+                "hole_length_m": space.length, "laterals_m": list(space.laterals),
+                "bands_hz": [list(space.bands[0]), list(space.bands[1])],
+                "lines_hz": [float(space.freqs[0]), float(space.freqs[-1]), space.resolution_hz],
+                "spheres_per_hole": space.spheres_per_hole, "num_modes": space.num_modes,
+                "basis_size": space.basis_size}
+
+    write_csv = staticmethod(_plate_csv)
+    plots = staticmethod(_plate_plots)
+    describe = staticmethod(_plate_describe)
+
+    def record(self, head, refs, improvement, improvement_td, tail):
+        return {**head, "paper_arrangements": refs, "improvement_factor": improvement,
+                "improvement_factor_time_domain": improvement_td, **tail}
+
+
+#: The design study of each structure (the one place the runner asks which one it is).
+STUDIES = {"beam": BeamStudy(), "plate": PlateStudy()}
 
 
 def structure_of(config_path=None, overrides=None):
@@ -169,103 +524,82 @@ def structure_of(config_path=None, overrides=None):
     return table.get("structure", "beam")
 
 
+def load_config(path=None, overrides=None):
+    """The study of the configuration's structure and its configuration: the structure's
+    ``DEFAULTS`` updated by the TOML file at ``path`` and ``overrides``, every value checked.
+    **Returns** ``(study, config)``. **Raises** ``ValueError``: one line naming the file, the
+    key, the value, the allowed range and the unit."""
+    study = STUDIES.get(structure_of(path, overrides), STUDIES["beam"])
+    defaults = {"structure": (study.name, str, None, None, ""), **study.DEFAULTS}
+    config, where = read_config(path, overrides, defaults, {**CHOICES, "structure": tuple(STUDIES)})
+    study.check(config, where)
+    return study, config
+
+
 def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=print, stop_after=None):
-    """Run the configured study and write its outputs to ``out_dir``. **Returns** the result dict
-    (``None`` when ``stop_after`` interrupted it). A configuration with ``structure = "plate"``
-    runs the plate study (``pdjax.app.plate_study``)."""
+    """Run the configured study (beam or plate) and write its outputs to ``out_dir``.
+    **Returns** the result dict (``None`` when ``stop_after`` interrupted it)."""
     import equinox as eqx
 
     from pdjax.tasks import design
 
-    if structure_of(config_path, overrides) == "plate":
-        from pdjax.app import plate_study
-
-        return plate_study.run_study(out_dir, config_path, resume, overrides, progress, stop_after)
     clock = time.time()
-    config = load_config(config_path, overrides)
-    problem = make_problem(config)
-    objective = make_objective(config)
+    study, config = load_config(config_path, overrides)
+    space = study.space(config, progress)
+    objective = make_objective(config, study.band(config, space), study.point(config))
     value_fn, sense = objective
-    budget_from_fraction = problem.mass_budget
-    # (the model does not depend on the budget, so one compiled evaluation serves both problems)
-    evaluate = eqx.filter_jit(lambda p, m, _problem=problem: design.evaluate_physical(p, _problem, m))
+    sign = -1.0 if sense == "max" else 1.0
+    # (the model does not depend on the budget, so one compiled evaluation serves every budget)
+    evaluate = eqx.filter_jit(lambda p, m, _space=space: _space.evaluate_physical(p, m))
 
     def summary(physical, name):
         material = design.as_material(name)
         out = evaluate(physical, material)
         return {"material": name, "physical": physical.as_dict(), "objective": float(value_fn(out)),
                 "particle_mass_kg": float(out.particle_mass),
-                "mass_fraction": float(out.particle_mass) / problem.structure_mass,
-                "zeta_linear": np.asarray(out.zeta).tolist(),
-                "frequency_hz_linear": np.asarray(out.frequency_hz).tolist(),
-                "constraints": design.constraints(physical, problem, material)}
+                "mass_fraction": float(out.particle_mass) / space.structure_mass,
+                **study.damping(space, physical, material, out),
+                "constraints": space.constraints(physical, material)}
 
-    # The paper's nine beam configurations (WC, full-length fills) on the same model and
-    # objective; the best within the budget sets the optimisation's budget (equal or lower mass).
-    paper = []
-    for d_mm in PAPER_SIZES_MM:
-        for packing in PAPER_PACKINGS:
-            s = summary(paper_physical(problem, d_mm, packing), "tungsten_carbide")
-            s.update(diameter_mm=d_mm, packing=packing, within_budget=s["particle_mass_kg"] <= problem.mass_budget)
-            paper.append(s)
-    eligible = [p for p in paper if p["within_budget"]]
-    sign = -1.0 if sense == "max" else 1.0
-    if not eligible:
-        raise ValueError(f"no configuration of the paper is within the mass budget {problem.mass_budget:g} kg "
-                         "(raise mass_budget_fraction)")
-    paper_best = min(eligible, key=lambda s: sign * s["objective"])
-    progress(f"paper's best within the budget: {paper_best['diameter_mm']} mm, Theta {paper_best['packing']}, "
-             f"objective {paper_best['objective']:.6g}, mass {paper_best['particle_mass_kg']:.4f} kg")
-    if config["match_paper_mass"]:
-        problem = dataclasses.replace(problem, mass_budget=min(problem.mass_budget, paper_best["particle_mass_kg"]))
-        progress(f"mass budget set to the paper's best configuration's mass: {problem.mass_budget:.6g} kg")
-    optimised = run_starts(out_dir, problem, objective, config, resume, progress, stop_after, design.to_physical,
-                           summary)
+    refs, space = study.references(space, summary, config, sign, progress)
+    optimised = run_starts(out_dir, space, objective, config, resume, progress, stop_after, summary)
     if optimised is None:
         return None
-    runs, result = optimised
+    runs, _ = optimised
     t_opt = time.time() - clock
-    best_run = result["runs"][runs.index(min(runs, key=lambda s: sign * s["objective"]))]
-    best_material = design.as_material(best_run["material"])
-    best_physical = design.to_physical(best_run["design"], problem, best_material)
-    best = summary(best_physical, best_run["material"])
-    progress(f"optimum: {best['material']}, objective {best['objective']:.6g}, mass {best['particle_mass_kg']:.4f} kg")
-    improvement = (best["objective"] / paper_best["objective"]) ** (-sign)
-    if config["time_domain"]:
-        progress("time-domain check of the optimum and of the paper's best (frf_damping) ...")
-        for s, physical, material in ((best, best_physical, best_material),
-                                      (paper_best, paper_physical(problem, paper_best["diameter_mm"],
-                                                                  paper_best["packing"]),
-                                       design.as_material("tungsten_carbide"))):
-            z, f, v = _time_domain(problem, physical, material, value_fn)
-            s.update(zeta_time_domain=z.tolist(), frequency_hz_time_domain=f.tolist(), objective_time_domain=v)
+    best = study.optimum(min(runs, key=lambda s: sign * s["objective"] if math.isfinite(s["objective"]) else math.inf))
+    progress(f"optimum: {best['material']}, objective {best['objective']:.6g}, "
+             f"mass {best['particle_mass_kg'] * 1e3:.2f} g")
+
+    def factor(key):
+        return lambda p: (best[key] / p[key]) ** (-sign)
+
+    improvement = study.improvement(refs, factor("objective"))
     improvement_td = None
-    if config["time_domain"]:
-        improvement_td = (best["objective_time_domain"] / paper_best["objective_time_domain"]) ** (-sign)
-    record = {
+    if config["time_domain"]:  # the optimiser's linearised route, checked by the simulated test
+        for s in (best, *study.checked(refs)):
+            progress(f"time-domain check of {s.get('name', 'the optimum')} (simulated test, frf_damping) ...")
+            physical = space.physical_class.from_dict(s["physical"])
+            z, f, v, _ = time_domain(space, physical, design.as_material(s["material"]), value_fn)
+            s.update(zeta_time_domain=z, frequency_hz_time_domain=f, objective_time_domain=v)
+        improvement_td = study.improvement(refs, factor("objective_time_domain"))
+    head = {
         **io.provenance(config),
-        "objective": {"name": config["objective"], "sense": sense, "modes": config["modes"], "tau": config["tau"],
-                      "band_hz": config["band_hz"]},
-        "route": "calibrated linearised model (pdjax.model.linear, calibration.SETTINGS); check: frf_damping",
-        "problem": {"mass_budget_kg": problem.mass_budget, "mass_budget_from_fraction_kg": budget_from_fraction,
-                    "structure_mass_kg": problem.structure_mass,
-                    "diameter_range_m": list(problem.diameter_range), "packing_min": problem.packing_min,
-                    "min_fill_length_m": problem.min_fill_length, "max_offset_m": problem.max_offset,
-                    "hole_diameter_m": problem.hole_diameter, "holes": problem.holes},
+        **({} if study.name == "beam" else {"structure": study.name}),
+        "objective": study.objective_record(config, space, sense),
+        "route": study.route,
+        "problem": study.problem_record(space, refs),
         "optimum": best,
         "all_constraints_satisfied": all(c["satisfied"] for c in best["constraints"]),
-        "paper_best": paper_best,
-        "improvement_factor": improvement,
-        "improvement_factor_time_domain": improvement_td,
-        "paper_configurations": [{k: v for k, v in p.items() if k not in ("constraints", "physical")} for p in paper],
-        "runs": [{k: v for k, v in r.items() if k != "constraints"} for r in runs],
-        "seconds": {"optimisation": t_opt, "total": time.time() - clock},
     }
-    return write_outputs(out_dir, record, problem, _write_csv, _plots, clock, progress)
+    tail = {"runs": [{k: v for k, v in r.items() if k != "constraints"} for r in runs],
+            "seconds": {"optimisation": t_opt, "total": time.time() - clock}}
+    record = study.record(head, refs, improvement, improvement_td, tail)
+    return write_outputs(out_dir, record, space, study, clock, progress)
 
 
-def run_starts(out_dir, problem, objective, config, resume, progress, stop_after, to_physical, summary):
-    """``design.run`` of ``problem`` under the study's ``config``, checkpointing to
+def run_starts(out_dir, space, objective, config, resume, progress, stop_after, summary):
+    """``design.run`` over ``space`` under the study's ``config``, checkpointing to
     ``out_dir``/checkpoint.npz (a stale one is removed unless ``resume``). **Returns**
     ``(runs, result)``: each run's ``summary(physical, material_name)`` with its start and
     history, and ``design.run``'s result; ``None`` when ``stop_after`` interrupted it."""
@@ -275,25 +609,24 @@ def run_starts(out_dir, problem, objective, config, resume, progress, stop_after
     checkpoint = os.path.join(out_dir, "checkpoint.npz")
     if not resume and os.path.exists(checkpoint):
         os.remove(checkpoint)
-    result = design.run(problem, objective, materials=tuple(config["materials"]), method=config["method"],
+    result = design.run(space, objective, materials=tuple(config["materials"]), method=config["method"],
                         steps=config["steps"], num_starts=config["starts"], seed=config["seed"],
                         learning_rate=config["learning_rate"], start_scale=config["start_scale"],
                         checkpoint=checkpoint, checkpoint_every=config["checkpoint_every"], resume=resume,
                         config=config, progress=progress, stop_after=stop_after)
     if result is None:
         return None
-    runs = [{**summary(to_physical(r["design"], problem, design.as_material(r["material"])), r["material"]),
+    runs = [{**summary(space.to_physical(r["design"], design.as_material(r["material"])), r["material"]),
              "start": r["start"], "history": r["history"]} for r in result["runs"]]
     return runs, result
 
 
-def write_outputs(out_dir, record, problem, write_csv, plots, clock, progress):
-    """Write a study's ``result.json``, ``result.csv`` (``write_csv(path, record)``) and
-    figures (``plots(out_dir, record, problem)``), the JSON again with the total time since
-    ``clock``. **Returns** ``record``."""
+def write_outputs(out_dir, record, space, study, clock, progress):
+    """Write a study's ``result.json``, ``result.csv`` and figures, the JSON again with the
+    total time since ``clock``. **Returns** ``record``."""
     io.write_json(os.path.join(out_dir, "result.json"), record)
-    write_csv(os.path.join(out_dir, "result.csv"), record)
-    plots(out_dir, record, problem)
+    study.write_csv(os.path.join(out_dir, "result.csv"), record)
+    study.plots(out_dir, record, space)
     record["seconds"]["total"] = time.time() - clock
     io.write_json(os.path.join(out_dir, "result.json"), record)
     progress(f"wrote result.json, result.csv, convergence.png, design.png to {out_dir} "
@@ -348,100 +681,10 @@ def convergence_figure(out_dir, record, title, references=()):
     plt.close(fig)
 
 
-def _write_csv(path, record):
-    buf, w = result_csv(record)
-    best = record["optimum"]
-    name = record["objective"]["name"]
-    for key, unit in (("diameter", "m"), ("packing", ""), ("fill_start", "m"), ("fill_end", "m"), ("offset", "m"),
-                      ("lateral", "m"), ("mass_scale", "")):
-        values = best["physical"][key]
-        for i, v in enumerate(values if isinstance(values, list) else [values]):
-            w.writerow(["design", key if not isinstance(values, list) else f"{key}[{i}]", f"{v:.10g}", "", "", unit,
-                        ""])
-    w.writerow(["objective", record["objective"]["name"], f"{best['objective']:.10g}", "", "", "", ""])
-    if "objective_time_domain" in best:
-        w.writerow(["objective", name + " (time domain)", f"{best['objective_time_domain']:.10g}", "", "", "", ""])
-    w.writerow(["objective", "paper best " + name, f"{record['paper_best']['objective']:.10g}", "", "", "", ""])
-    w.writerow(["objective", "improvement factor", f"{record['improvement_factor']:.6g}", "", "", "", ""])
-    if record["improvement_factor_time_domain"] is not None:
-        w.writerow(["objective", "paper best " + name + " (time domain)",
-                    f"{record['paper_best']['objective_time_domain']:.10g}", "", "", "", ""])
-        w.writerow(["objective", "improvement factor (time domain)", f"{record['improvement_factor_time_domain']:.6g}",
-                    "", "", "", ""])
-    budget_rows(w, record)
-    for k in range(5):
-        w.writerow(["zeta_linear", f"mode {k + 1}", f"{best['zeta_linear'][k]:.6g}", "", "", "", ""])
-        if "zeta_time_domain" in best:
-            w.writerow(["zeta_time_domain", f"mode {k + 1}", f"{best['zeta_time_domain'][k]:.6g}", "", "", "", ""])
-    io.write_text(path, buf.getvalue())
-
-
-def _plots(out_dir, record, problem):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Polygon, Rectangle
-
-    from pdjax.bed.packing import fill_height
-
-    convergence_figure(out_dir, record, f"convergence, objective {record['objective']['name']}")
-
-    best = record["optimum"]
-    p = best["physical"]
-    mm = 1e3
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6.5), gridspec_kw={"height_ratios": [1.3, 1]})
-    a1.add_patch(Rectangle((-problem.width / 2 * mm, -problem.height / 2 * mm), problem.width * mm,
-                           problem.height * mm, fc="0.85", ec="k"))
-    for i in range(problem.holes):
-        a1.add_patch(Circle((p["lateral"][i] * mm, p["offset"][i] * mm), problem.radius * mm, fc="w", ec="k"))
-        # the bed: the circular segment of height H(Θ) from the hole's bottom
-        height = float(fill_height(p["packing"][i], problem.radius))
-        half = np.arccos(np.clip(1.0 - height / problem.radius, -1.0, 1.0))  # from the bottom point
-        t = -math.pi / 2 + np.linspace(-half, half, 60)
-        a1.add_patch(Polygon(np.stack([p["lateral"][i] + problem.radius * np.cos(t),
-                                       p["offset"][i] + problem.radius * np.sin(t)], axis=1) * mm,
-                             closed=True, fc="tab:orange", ec="none", alpha=0.7))
-        a1.text(p["lateral"][i] * mm, p["offset"][i] * mm, f"Θ={p['packing'][i]:.2f}", ha="center", va="center",
-                fontsize=8)
-    a1.set_xlim(-problem.width / 2 * mm - 2, problem.width / 2 * mm + 2)
-    a1.set_ylim(-problem.height / 2 * mm - 2, problem.height / 2 * mm + 2)
-    a1.set_aspect("equal")
-    a1.set_xlabel("lateral (mm)")
-    a1.set_ylabel("height (mm)")
-    a1.set_title(f"optimised section: {best['material']}, d = {p['diameter'] * mm:.3f} mm, "
-                 f"{best['particle_mass_kg'] * 1e3:.1f} g (bed: filled segment at Θ)")
-    for i in range(problem.holes):
-        a2.barh(i, (p["fill_end"][i] - p["fill_start"][i]) * mm, left=p["fill_start"][i] * mm, color="tab:orange")
-        a2.barh(i, problem.length * mm, left=0, fill=False, ec="k")
-    a2.set_yticks(range(problem.holes), [f"hole {i}" for i in range(problem.holes)])
-    a2.set_xlabel("position along the beam (mm)")
-    a2.set_title("fill extents")
-    fig.tight_layout()
-    io.save_figure(fig, os.path.join(out_dir, "design.png"))
-    plt.close(fig)
-
-
 def describe(record):
     """A few lines summarising a result record (beam or plate)."""
-    if record.get("structure") == "plate":
-        from pdjax.app.plate_study import describe as plate_describe
-
-        return plate_describe(record)
-    b, pb = record["optimum"], record["paper_best"]
-    lines = [f"optimum ({b['material']}): {record['objective']['name']} = {b['objective']:.5g} (linear)"
-             + (f", {b['objective_time_domain']:.5g} (time domain)" if "objective_time_domain" in b else ""),
-             f"  particle mass {b['particle_mass_kg'] * 1e3:.1f} g of budget "
-             f"{record['problem']['mass_budget_kg'] * 1e3:.1f} g;"
-             f" constraints all satisfied: {record['all_constraints_satisfied']} (min margin "
-             f"{min(c['margin'] for c in b['constraints']):.3g})",
-             f"paper's best within budget: {pb['diameter_mm']} mm, Θ = {pb['packing']}: {pb['objective']:.5g}"
-             + (f" (time domain {pb['objective_time_domain']:.5g})" if "objective_time_domain" in pb else "")
-             + f", {pb['particle_mass_kg'] * 1e3:.1f} g",
-             f"improvement factor {record['improvement_factor']:.3f} (linear)"
-             + (f", {record['improvement_factor_time_domain']:.3f} (time domain)"
-                if record.get("improvement_factor_time_domain") is not None else "")]
-    return "\n".join(lines)
+    return STUDIES[record.get("structure", "beam")].describe(record)
 
 
-__all__ = ["DEFAULTS", "describe", "load_config", "run_study"]
+__all__ = ["STUDIES", "BeamStudy", "PlateStudy", "describe", "load_config", "make_objective", "run_study",
+           "structure_of", "time_domain"]

@@ -9,7 +9,7 @@ import math
 import jax.numpy as jnp
 
 from pdjax._linalg import lstsq3
-from pdjax._validate import check_range
+from pdjax._validate import PdjaxInputError, check_range
 
 _POWERS = {"displacement": 0, "velocity": 1, "acceleration": 2}
 
@@ -17,7 +17,7 @@ _POWERS = {"displacement": 0, "velocity": 1, "acceleration": 2}
 def _power(kind):
     """Power of iω between the FRF ``kind`` and the receptance."""
     if kind not in _POWERS:
-        raise ValueError(f"kind = {kind!r} is not one of 'displacement', 'velocity', 'acceleration'")
+        raise PdjaxInputError(f"kind = {kind!r} is not one of 'displacement', 'velocity', 'acceleration'")
     return _POWERS[kind]
 
 
@@ -38,15 +38,15 @@ def welch_h1(response, force, sample_rate, segment_length, overlap=0.5, window="
     """
     segment = int(segment_length)
     if not 2 <= segment <= force.shape[-1]:
-        raise ValueError(f"segment_length = {segment} samples is outside the allowed range "
-                         f"[2, {force.shape[-1]}] samples (the record length)")
+        raise PdjaxInputError(f"segment_length = {segment} samples is outside the allowed range "
+                              f"[2, {force.shape[-1]}] samples (the record length)")
     step = max(1, int(round(segment * (1.0 - overlap))))
     if window == "hann":
         window = 0.5 - 0.5 * jnp.cos(2.0 * math.pi * jnp.arange(segment) / segment)
     elif window == "boxcar":
         window = jnp.ones(segment)
     else:
-        raise ValueError(f"window = {window!r} is not one of 'hann', 'boxcar'")
+        raise PdjaxInputError(f"window = {window!r} is not one of 'hann', 'boxcar'")
     fx = jnp.fft.rfft(_frames(response, segment, step) * window, axis=-1)
     ff = jnp.fft.rfft(_frames(force, segment, step) * window, axis=-1)
     s_xf = jnp.mean(fx * jnp.conj(ff), axis=-2)

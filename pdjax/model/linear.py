@@ -14,7 +14,7 @@ by its linearisation at the experiment's level (docs/MODEL.md, "Linearised route
 
 The FRF is then the solution of (K − ω²M + iωC) x = F at every line, differentiable in
 every parameter and ~100× cheaper than a simulation. Damping follows from
-``half_power_fit`` exactly as for the simulated FRF.
+``half_power_fit`` exactly as for the simulated FRF (``pdjax.model.response``).
 """
 
 import math
@@ -23,11 +23,9 @@ import jax
 import jax.numpy as jnp
 
 from pdjax import _linalg
-from pdjax.model.response import mode_bands
 from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
-from pdjax.model.frf import half_power_fit
 from pdjax.bed.impact import resting_contact
-from pdjax.model.simulate import ModalSystem
+from pdjax.model.system import ModalSystem
 
 
 def matrices(sys: ModalSystem):
@@ -242,21 +240,3 @@ def _power_split(sys, w, x, shear_power, damping, weight):
     structural = jnp.zeros_like(damping).at[:n, :n].set(jnp.diag(2.0 * sys.zeta * sys.omega))
     return {"structural": _power(structural, w, x, weight), "shear": shear_power,
             "impact": _power(damping - structural, w, x, weight)}
-
-
-def linear_damping(sys: ModalSystem, modes=5, resolution_hz=0.5, measurement=0, **kwargs):
-    """Natural frequencies (Hz) and damping ratios of the first ``modes`` elastic modes
-    from the linearised FRF at measurement point ``measurement``, by ``half_power_fit``.
-
-    The bands come from the system's bare-beam frequencies (concrete), so this function can
-    be differentiated and ``vmap``-ed over the parameters of a system built under tracing
-    only if ``bands=(lo, hi)`` is passed in ``kwargs``.
-    """
-    bands = kwargs.pop("bands", None)
-    if bands is None:
-        bands = mode_bands(sys.elastic_frequencies_hz(modes))
-    lo, hi = bands
-    freqs = jnp.arange(0.5 * float(lo[0]), float(hi[-1]), resolution_hz)
-    frf = linear_frf(sys, freqs, **kwargs)[measurement]
-    results = [half_power_fit(freqs, frf, a, b) for a, b in zip(lo, hi)]
-    return jnp.stack([r[0] for r in results]), jnp.stack([r[1] for r in results])

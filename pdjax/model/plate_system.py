@@ -38,9 +38,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from pdjax._validate import PdjaxInputError, concrete, check_range
-from pdjax.model.response import mode_bands
+from pdjax.model.bands import mode_bands
 from pdjax.bed.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres
-from pdjax.model.linear import matrices, linear_damping
+from pdjax.model.linear import matrices
+from pdjax.model.response import linear_damping
 from pdjax.bed.packing import (
     Hole,
     ParticleBed,
@@ -58,7 +59,8 @@ from pdjax.structures.plate import (
 )
 from pdjax.bed.pressure import GRAVITY
 from pdjax.bed.shear import fill_quadrature, relative_slope, shear_force_per_length
-from pdjax.model.simulate import SLIP_RATE_SMOOTHING, ModalSystem, closure_defaults
+from pdjax.bed.closure import closure_defaults
+from pdjax.model.system import SLIP_RATE_SMOOTHING, ModalSystem
 
 #: Default points of the paper's plate (Fig. 21(b) is missing; docs/MODEL.md §11), (x, y) in
 #: m from the corner where the x- and y-holes start. The excitation lies in the quarter the

@@ -1,52 +1,86 @@
-"""Modal damping of a particle-filled beam, measured on the simulation as the paper measured
-the specimen: band-limited random force, H1 accelerance at a measurement point, half-power
-bandwidth of each resonance (Section 7.1).
-"""
+"""The damping of a system, on a named route: one entry, ``damping``.
 
+* ``"linear"``: the linearised frequency-domain model (``pdjax.model.linear``) at the test
+  level, half-power fit of its accelerance (seconds; differentiable);
+* ``"frf"``: the test the paper ran, simulated in the time domain (band-limited random force,
+  H1 accelerance at a measurement point, half-power bandwidth of each resonance, Section
+  7.1; tens of seconds).
+
+Both return a ``Damping``: per elastic mode ``frequency_hz`` and ``zeta``, and the FRF they
+were read from.
+"""
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 
+from pdjax._validate import PdjaxInputError
+from pdjax.model.bands import lines, mode_bands
 from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS, BandLimitedRandom
 from pdjax.model.frf import half_power, half_power_fit, welch_h1
-from pdjax.model.simulate import ModalSystem, default_max_steps, simulate
+from pdjax.model.linear import linear_frf
+from pdjax.model.simulate import default_max_steps, simulate
+from pdjax.model.system import ModalSystem
+
+ROUTES = ("linear", "frf")
 
 
-def mode_bands(frequencies_hz, merge=5e-3):
-    """Search bands around each resonance: from the midpoints to the neighbouring modes.
-
-    Ascending frequencies within a relative ``merge`` of their predecessor are one resonance
-    (a square plate's repeated pair): each member gets the group's band, so the group is
-    fitted once and its members report the same frequency and damping. **Returns**
-    ``(lo, hi)``, one entry per frequency, Hz.
-    """
-    f = np.asarray(frequencies_hz, dtype=float)
-    group = np.concatenate([[0], np.cumsum(f[1:] > f[:-1] * (1.0 + merge))])
-    centre = np.array([f[group == g].mean() for g in range(group[-1] + 1)])
-    if centre.size == 1:  # a single resonance: an octave around it
-        return np.full(f.size, 0.5 * centre[0]), np.full(f.size, 1.5 * centre[0])
-    edges = np.concatenate([[0.5 * centre[0]], 0.5 * (centre[1:] + centre[:-1]),
-                            [centre[-1] + 0.5 * (centre[-1] - centre[-2])]])
-    return edges[:-1][group], edges[1:][group]
-
-
-class DampingEstimate(eqx.Module):
-    """Result of ``frf_damping``: per elastic mode ``frequency_hz`` and ``zeta``, plus the
-    FRF (``freqs`` Hz, ``frf`` accelerance (m/s²)/N, ``coherence``) and the ``response``."""
+class Damping(eqx.Module):
+    """Modal damping read from an FRF: per elastic mode ``frequency_hz`` (Hz) and ``zeta``
+    (NaN where a band holds no resonance of its own), the FRF (``freqs`` Hz, ``frf``
+    accelerance (m/s²)/N at the measurement point, ``coherence`` on the time-domain route),
+    the ``route`` and, on the time-domain route, the simulated ``response``. Unpacks as
+    ``frequency_hz, zeta = result``."""
 
     frequency_hz: jnp.ndarray
     zeta: jnp.ndarray
     freqs: jnp.ndarray
     frf: jnp.ndarray
-    coherence: jnp.ndarray
-    response: object
+    coherence: jnp.ndarray | None = None
+    response: object = None
+    route: str = eqx.field(static=True, default="linear")
+
+    def __iter__(self):
+        return iter((self.frequency_hz, self.zeta))
+
+    def __getitem__(self, index):
+        return (self.frequency_hz, self.zeta)[index]
+
+
+def _fit(freqs, frf, bands, extract=half_power_fit):
+    results = [extract(freqs, frf, a, b) for a, b in zip(*bands)]
+    return jnp.stack([r[0] for r in results]), jnp.stack([r[1] for r in results])
+
+
+def damping(sys: ModalSystem, route="linear", modes=5, measurement=0, bands=None, **options) -> Damping:
+    """The damping of the first ``modes`` elastic modes of ``sys`` on ``route`` (``ROUTES``),
+    from the accelerance at measurement point index ``measurement``, each mode fitted in its
+    search band (``bands`` static ``(lo, hi)``; default ``mode_bands`` of the system's
+    natural frequencies, see ``pdjax.model.bands.search_bands``). ``options`` go to
+    ``linear_damping`` or ``frf_damping``."""
+    if route not in ROUTES:
+        raise PdjaxInputError(f"route = {route!r} is not one of {', '.join(map(repr, ROUTES))}")
+    run = linear_damping if route == "linear" else frf_damping
+    return run(sys, modes=modes, measurement=measurement, bands=bands, **options)
+
+
+def linear_damping(sys: ModalSystem, modes=5, resolution_hz=0.5, measurement=0, bands=None, **kwargs) -> Damping:
+    """The ``"linear"`` route: half-power fits of the linearised accelerance
+    (``linear.linear_frf``; ``kwargs``: ``force_rms``, ``band_hz``, ``iterations``,
+    ``spectral``) on ``bands.lines(bands, resolution_hz)``.
+
+    The default bands come from the system's natural frequencies (concrete), so differentiate
+    or ``vmap`` over the parameters of a system built under tracing only with ``bands`` given.
+    """
+    bands = mode_bands(sys.elastic_frequencies_hz(modes)) if bands is None else bands
+    freqs = lines(bands, resolution_hz)
+    frf = linear_frf(sys, freqs, **kwargs)[measurement]
+    return Damping(*_fit(freqs, frf, bands), freqs, frf, route="linear")
 
 
 def frf_damping(sys: ModalSystem, modes=5, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, resolution_hz=1.0,
                 averages=2, transient=0.3, method="periodic", peak="fit", measurement=0, seed=0, sample_rate=16384.0,
-                rtol=1e-6, max_steps=None, progress=False):
-    """Simulate the paper's test and extract each mode's damping from the H1 accelerance.
+                rtol=1e-6, max_steps=None, progress=False, bands=None) -> Damping:
+    """The ``"frf"`` route: simulate the paper's test and extract each mode's damping from the H1 accelerance.
 
     **Arguments:** ``modes`` elastic modes to report; ``force_rms`` N and ``band_hz`` of the
     random force (default: the modelled test's 0.5 N to 6.4 kHz,
@@ -57,13 +91,13 @@ def frf_damping(sys: ModalSystem, modes=5, force_rms=TEST_FORCE_RMS, band_hz=TES
     ``peak`` "fit" (half-power bandwidth of a least-squares single-mode fit, robust to the
     line scatter of a non-linear response; default) or "lines" (interpolated line
     crossings, the paper's procedure on a clean spectrum);
-    ``measurement`` index of the measurement point; ``seed`` of the force.
-    **Returns** a ``DampingEstimate``.
+    ``measurement`` index of the measurement point; ``seed`` of the force; ``bands`` as in
+    ``damping``. **Returns** a ``Damping`` with the ``coherence`` and the ``response``.
     """
     if method not in ("periodic", "random"):
-        raise ValueError(f"method = {method!r} is not one of 'periodic', 'random'")
+        raise PdjaxInputError(f"method = {method!r} is not one of 'periodic', 'random'")
     if peak not in ("fit", "lines"):
-        raise ValueError(f"peak = {peak!r} is not one of 'fit', 'lines'")
+        raise PdjaxInputError(f"peak = {peak!r} is not one of 'fit', 'lines'")
     segment_s = 1.0 / resolution_hz
     periodic = method == "periodic"
     record = segment_s * (averages if periodic else (averages + 1) / 2.0)
@@ -78,8 +112,6 @@ def frf_damping(sys: ModalSystem, modes=5, force_rms=TEST_FORCE_RMS, band_hz=TES
     freqs, h, coh = welch_h1(response.acceleration[measurement, start:stop], response.force[start:stop],
                              sample_rate, seg, overlap=0.0 if periodic else 0.5,
                              window="boxcar" if periodic else "hann")
-    lo, hi = mode_bands(sys.elastic_frequencies_hz(modes))
-    extract = half_power_fit if peak == "fit" else half_power
-    results = [extract(freqs, h, a, b) for a, b in zip(lo, hi)]
-    return DampingEstimate(jnp.stack([r[0] for r in results]), jnp.stack([r[1] for r in results]), freqs, h, coh,
-                           response)
+    bands = mode_bands(sys.elastic_frequencies_hz(modes)) if bands is None else bands
+    f, zeta = _fit(freqs, h, bands, half_power_fit if peak == "fit" else half_power)
+    return Damping(f, zeta, freqs, h, coh, response, route=f"frf-{method}-{peak}")

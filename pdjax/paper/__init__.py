@@ -1,52 +1,32 @@
-"""The paper's measurements shipped with pdjax, and the accuracy metric.
-
-``pdjax/data/paper_beam.json`` holds what the reference shows (geometry, masses,
-frequencies, Tables 1–4). Withheld values (the 0.3 mm experimental rows of Table 4) are
-``None`` and are skipped by every function here.
+"""The reference paper in one place: "Particle damping for passive vibration suppression:
+numerical modelling and experimental investigation" — its measurements (Tables 1–4,
+``tables``), its test specimens, test points and the plate's two arrangements
+(``specimens``). Every departure from the paper is recorded in docs/MODEL.md with its
+evidence.
 """
 
-import json
-import math
-from importlib import resources
+from pdjax.paper.specimens import (
+    ARRANGEMENTS,
+    PROTOCOLS,
+    SPECIMENS,
+    BEAM_SETUP,
+    EMPTY_BEAM_DAMPING,
+    PARTIAL_FRACTION,
+    PARTIAL_FRACTION_PRINTED,
+    PLATE_SETUP,
+    POINT_2,
+    POINT_4,
+    SOLID_BEAM_FREQUENCIES_HZ,
+    arrangement,
+    arrangement_system,
+    specimen,
+    specimen_system,
+    paper_beam,
+    paper_plate,
+)
+from pdjax.paper.tables import DIAMETERS_MM, KEYS, PACKINGS, load, log_error, score, table4
 
-
-def load():
-    """The paper's data as a dict (see the file's ``source`` notes)."""
-    return json.loads(resources.files("pdjax").joinpath("data/paper_beam.json").read_text())
-
-
-def table4(which="experiment"):
-    """Visible Table 4 rows: {(diameter_mm, packing): [ζ modes 1–5]}; withheld rows omitted."""
-    rows = load()["table4"][which]
-    return {(float(d), int(p) / 100.0): v for d, by_p in rows.items() for p, v in by_p.items() if v is not None}
-
-
-def log_error(predicted, measured):
-    """Mean |log10(ζ_pred/ζ_exp)| over paired values (the accuracy metric)."""
-    pairs = [(p, m) for p, m in zip(predicted, measured, strict=True)]
-    if not pairs:
-        raise ValueError("log_error needs at least one pair of values")
-    for p, m in pairs:
-        if not (p > 0 and m > 0):
-            raise ValueError(f"damping ratios must be positive, got predicted {p} and measured {m}")
-    return sum(abs(math.log10(p / m)) for p, m in pairs) / len(pairs)
-
-
-def score(predictions, which="experiment"):
-    """Metric per particle size and overall for ``predictions`` {(d_mm, Θ): [ζ1..ζ5]}.
-
-    Only configurations with visible measurements count. **Returns** {"overall": …,
-    "by_diameter": {d_mm: …}, "count": n}.
-    """
-    measured = table4(which)
-    by_d, all_p, all_m = {}, [], []
-    for key, exp in measured.items():
-        if key not in predictions:
-            continue
-        by_d.setdefault(key[0], ([], []))
-        by_d[key[0]][0].extend(predictions[key])
-        by_d[key[0]][1].extend(exp)
-        all_p.extend(predictions[key])
-        all_m.extend(exp)
-    return {"overall": log_error(all_p, all_m), "by_diameter": {d: log_error(p, m) for d, (p, m) in by_d.items()},
-            "count": len(all_p)}
+__all__ = ["ARRANGEMENTS", "BEAM_SETUP", "DIAMETERS_MM", "EMPTY_BEAM_DAMPING", "KEYS", "PACKINGS",
+           "PARTIAL_FRACTION", "PROTOCOLS", "SPECIMENS", "specimen", "specimen_system", "PARTIAL_FRACTION_PRINTED", "PLATE_SETUP", "POINT_2", "POINT_4",
+           "SOLID_BEAM_FREQUENCIES_HZ", "arrangement", "arrangement_system", "load", "log_error", "paper_beam",
+           "paper_plate", "score", "table4"]

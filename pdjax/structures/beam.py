@@ -12,16 +12,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax import paper
-from pdjax._validate import check_range
+from pdjax._validate import check_range, concrete
 from pdjax.bed.material import STEEL, Material
-from pdjax.bed.packing import Hole
-
-_DATA = paper.load()
-#: The paper's measured natural frequencies of the solid (undrilled) beam, Hz (Section 7.2).
-SOLID_BEAM_FREQUENCIES_HZ = tuple(_DATA["solid_beam_frequencies_hz"]["values"])
-#: Damping ratios of the empty drilled beam, modes 1–5 (Table 3, first row).
-EMPTY_BEAM_DAMPING = tuple(_DATA["table3_damping"]["without_particles"])
+from pdjax.structures.base import DEFAULT_STRUCTURAL_DAMPING, AbstractStructure, Modes, TestSetup, check_damping
 
 
 def _free_free_roots(count):
@@ -81,28 +74,37 @@ class Section(eqx.Module):
                            for h in self.holes)
 
 
-class Beam(eqx.Module):
+class Beam(AbstractStructure):
     """A free–free beam of constant section.
 
     **Fields:** ``length`` (m); ``section``; ``material``; ``modulus_scale`` the factor
     on Young's modulus that calibrates Euler–Bernoulli theory to measured frequencies
-    (1 = nominal; see ``calibrated_modulus_scale``).
+    (1 = nominal; see ``calibrated_modulus_scale``); ``damping`` the structural damping
+    ratio of the elastic modes (one value, or one per mode from the first, the last holding
+    for higher modes; default ``DEFAULT_STRUCTURAL_DAMPING``).
     """
 
     length: Float[Array, ""]
     section: Section
     material: Material
     modulus_scale: Float[Array, ""]
+    damping: Float[Array, " m"]
+    rigid_modes = 2
 
-    def __init__(self, length, section, material=STEEL, modulus_scale=1.0):
+    def __init__(self, length, section, material=STEEL, modulus_scale=1.0, damping=DEFAULT_STRUCTURAL_DAMPING):
         self.length = check_range(length, "beam length", 0.0, lo_open=True, unit="m")
         self.section = section
         self.material = material
         self.modulus_scale = check_range(modulus_scale, "modulus_scale", 0.0, lo_open=True)
+        self.damping = check_damping(damping)
 
     @property
     def mass_per_length(self):
         return self.material.density * self.section.area
+
+    @property
+    def empty_mass(self):
+        return self.mass_per_length * self.length
 
     @property
     def bending_stiffness(self):
@@ -113,6 +115,48 @@ class Beam(eqx.Module):
         beta = jnp.asarray(_free_free_roots(count)) / self.length
         mu = self.mass_per_length + added_mass_per_length
         return beta**2 * jnp.sqrt(self.bending_stiffness / mu) / (2.0 * math.pi)
+
+    def holes(self):
+        return self.section.holes
+
+    def hole_axes(self):
+        return (True,) * len(self.section.holes)
+
+    def modes(self, count):
+        omega = 2.0 * math.pi * self.bending_frequencies(count + 1)
+        return Modes(jnp.concatenate([jnp.zeros(2), omega[:count]]), None, omega[count])
+
+    def _shapes(self, modes, x):
+        """Mass-normalised rigid (2) and bending shapes and slopes at ``x`` (m)."""
+        x = jnp.asarray(x, jnp.float64)
+        length = self.length
+        phi, dphi, _ = free_free_shapes(x, length, modes.count - 2)
+        norm = 1.0 / jnp.sqrt(self.empty_mass)
+        one = jnp.ones_like(x)
+        rot = jnp.sqrt(12.0) / length
+        shapes = jnp.concatenate([jnp.stack([one, rot * (x - 0.5 * length)]), phi]) * norm
+        slopes = jnp.concatenate([jnp.stack([0.0 * one, rot * one]), dphi]) * norm
+        return shapes, slopes
+
+    def deflection(self, modes, points):
+        return self._shapes(modes, points)[0]
+
+    def along_hole(self, modes, hole, along_x, s):
+        return self._shapes(modes, s)
+
+    def bed_volumes(self, holes, along_x, packings):
+        return jnp.stack([p * math.pi * h.radius**2 * h.fill_length for h, p in zip(holes, packings)])
+
+    def check_points(self, points, name):
+        length = concrete(self.length)  # None when the beam is built under tracing (design optimisation)
+        points = jnp.asarray(points, jnp.float64)
+        check_range(points, name, 0.0, math.inf if length is None else float(length), unit="m")
+        return points
+
+    def default_setup(self):
+        """The paper's points as fractions of the length: force 2 % from one end, response at
+        98 %, 74 % and 26 % (off the nodes of modes 1–5)."""
+        return TestSetup(0.02 * self.length, jnp.asarray([0.98, 0.74, 0.26]) * self.length)
 
 
 def free_free_shapes(x, length, count):
@@ -147,19 +191,3 @@ def calibrated_modulus_scale(beam: Beam, measured_hz, solid_section: Section):
     measured = jnp.asarray(measured_hz)
     nominal = solid.bending_frequencies(measured.shape[0])
     return jnp.exp(2.0 * jnp.mean(jnp.log(measured / nominal)))
-
-
-def paper_beam(modulus_scale=None, hole_offset=0.0, hole_spacing=12.5e-3):
-    """The paper's test beam: steel 500 × 50 × 15 mm with three 6 mm through-holes.
-
-    The hole layout (Fig. 12, missing) is assumed: axes on the mid-plane (``hole_offset``
-    = 0) at lateral positions −12.5, 0, +12.5 mm. Default ``modulus_scale`` is calibrated
-    to the measured solid-beam frequencies (modes 1–5). Drilled mass is 2.594 kg as measured.
-    """
-    length, width, height = 0.5, 0.05, 0.015
-    holes = tuple(Hole(6e-3, length, offset=hole_offset, lateral=k * hole_spacing) for k in (-1, 0, 1))
-    section = Section(width, height, holes)
-    beam = Beam(length, section, STEEL)
-    if modulus_scale is None:
-        modulus_scale = calibrated_modulus_scale(beam, SOLID_BEAM_FREQUENCIES_HZ[:5], Section(width, height))
-    return Beam(length, section, STEEL, modulus_scale)

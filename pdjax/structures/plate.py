@@ -49,10 +49,11 @@ from jax.scipy.linalg import solve_triangular
 from jaxtyping import Array, Float
 
 from pdjax._smooth import safe_sqrt
-from pdjax._validate import check_range
-from pdjax.structures.beam import free_free_shapes
+from pdjax._validate import PdjaxInputError, check_range, concrete
 from pdjax.bed.material import STEEL, Material
-from pdjax.bed.packing import Hole
+from pdjax.bed.packing import fill_height
+from pdjax.structures.base import DEFAULT_STRUCTURAL_DAMPING, AbstractStructure, Modes, TestSetup, check_damping
+from pdjax.structures.beam import free_free_shapes
 
 #: Number of rigid-body modes of a free plate (translation and two rotations).
 RIGID_BODY_MODES = 3
@@ -96,7 +97,7 @@ def _integrals(start, end, length, count, order):
     return {(p, q): (d[p] * w) @ d[q].T for p, q in ((0, 0), (1, 1), (2, 2), (2, 0))}
 
 
-class Plate(eqx.Module):
+class Plate(AbstractStructure):
     """A free–free rectangular plate with longitudinal holes along x and along y.
 
     **Fields:** ``length`` a along x and ``width`` b along y (m); ``thickness`` h (m);
@@ -104,7 +105,14 @@ class Plate(eqx.Module):
     for their coordinates); ``line_mass_x``, ``line_mass_y`` the particles' added mass per
     length on each hole over its fill extent (kg/m, one per hole, default 0);
     ``basis_size`` N (static: N² Ritz functions); ``quadrature_order`` Gauss points per
-    1-D integral (static, default 6N + 40).
+    1-D integral (static, default 6N + 40); ``damping`` the structural damping ratio of the
+    elastic modes (one value, or one per mode, the last holding for higher modes; default
+    ``DEFAULT_STRUCTURAL_DAMPING``).
+
+    As an ``AbstractStructure`` its holes are ``holes_x + holes_y`` (x-holes first), its
+    modes those of ``mode_coefficients``; particles enter through the coupling
+    (``pdjax.model.system.modal_system``), not through ``line_mass_x``/``line_mass_y``,
+    which must then be 0.
     """
 
     length: Float[Array, ""]
@@ -115,11 +123,14 @@ class Plate(eqx.Module):
     holes_y: tuple
     line_mass_x: Float[Array, " nx"]
     line_mass_y: Float[Array, " ny"]
+    damping: Float[Array, " m"]
     basis_size: int = eqx.field(static=True, default=10)
     quadrature_order: int = eqx.field(static=True, default=100)
+    rigid_modes = RIGID_BODY_MODES
 
     def __init__(self, length, width, thickness, material=STEEL, holes_x=(), holes_y=(), line_mass_x=None,
-                 line_mass_y=None, basis_size=10, quadrature_order=None, min_wall=MIN_WALL):
+                 line_mass_y=None, basis_size=10, quadrature_order=None, min_wall=MIN_WALL,
+                 damping=DEFAULT_STRUCTURAL_DAMPING):
         self.length = check_range(length, "plate length", 0.0, lo_open=True, unit="m")
         self.width = check_range(width, "plate width", 0.0, lo_open=True, unit="m")
         self.thickness = check_range(thickness, "plate thickness", 0.0, lo_open=True, unit="m")
@@ -147,6 +158,7 @@ class Plate(eqx.Module):
                                        "line_mass_x", 0.0, unit="kg/m").reshape(len(self.holes_x))
         self.line_mass_y = check_range(jnp.zeros(len(self.holes_y)) if line_mass_y is None else line_mass_y,
                                        "line_mass_y", 0.0, unit="kg/m").reshape(len(self.holes_y))
+        self.damping = check_damping(damping)
 
     @property
     def flexural_rigidity(self):
@@ -162,6 +174,85 @@ class Plate(eqx.Module):
         particles = sum(mu * h.fill_length for mu, h in zip(self.line_mass_x, self.holes_x)) + sum(
             mu * h.fill_length for mu, h in zip(self.line_mass_y, self.holes_y))
         return rho * self.length * self.width * self.thickness - holes + particles
+
+    @property
+    def empty_mass(self):
+        """Mass without particles in the strip model, kg."""
+        rho = self.material.density
+        holes = sum(rho * math.pi * h.radius**2 * h.length for h in self.holes_x + self.holes_y)
+        return rho * self.length * self.width * self.thickness - holes
+
+    def holes(self):
+        return self.holes_x + self.holes_y
+
+    def hole_axes(self):
+        return (True,) * len(self.holes_x) + (False,) * len(self.holes_y)
+
+    def modes(self, count):
+        max_count = self.basis_size**2 - RIGID_BODY_MODES - 1
+        check_range(count, "num_modes", 1.0, float(max_count))
+        lm = concrete(jnp.concatenate([self.line_mass_x, self.line_mass_y]))
+        if lm is not None and np.any(lm != 0.0):
+            raise PdjaxInputError("plate line_mass_x/line_mass_y must be 0 when particles are coupled: they enter "
+                                  "through the beds (as equivalent spheres)")
+        f, coefficients = _mode_coefficients(self, count + 1)  # one more: to check a pair is not split
+        return Modes(2.0 * math.pi * f[:-1], coefficients[:, :-1], 2.0 * math.pi * f[-1])
+
+    def deflection(self, modes, points):
+        points = jnp.asarray(points, jnp.float64)
+        return evaluate(self, modes.shapes, points[..., 0], points[..., 1])[0]
+
+    def _on_axis(self, hole, s, along_x):
+        across_x = 0.5 * self.length + hole.lateral  # a y-hole's x
+        across_y = 0.5 * self.width + hole.lateral  # an x-hole's y
+        return jnp.where(along_x, s, across_x), jnp.where(along_x, across_y, s)
+
+    def along_hole(self, modes, hole, along_x, s):
+        x, y = self._on_axis(hole, s, along_x)
+        wx, wy = evaluate_slopes(self, modes.shapes, x, y)
+        return evaluate(self, modes.shapes, x, y)[0], jnp.where(along_x, wx, wy)
+
+    def bed_volumes(self, holes, along_x, packings):
+        """Θ π R² × fill length of each filled hole, less half of the bed volume it shares
+        with each crossing hole (``crossing_volume``; x-holes and y-holes must lie at the
+        same depth or at least a diameter apart). Differentiable in the fill extents and
+        packings."""
+        xs = [i for i, a in enumerate(along_x) if a]
+        ys = [i for i, a in enumerate(along_x) if not a]
+        for i in xs:
+            for j in ys:
+                d = concrete(holes[i].offset - holes[j].offset)
+                r = concrete(holes[i].radius + holes[j].radius)
+                if d is not None and r is not None and 0.0 < abs(float(d)) < float(r):
+                    raise PdjaxInputError(
+                        f"holes x{i} and y{j - len(xs)} cross at different depths (offset difference "
+                        f"{float(d):g} m): crossing holes must lie at the same depth or at least a diameter apart")
+        own = [p * math.pi * h.radius**2 * h.fill_length for p, h in zip(packings, holes)]
+        shared = [0.0] * len(holes)
+        for i in xs:
+            for j in ys:
+                hx, hy = holes[i], holes[j]
+                apart = jnp.abs(hx.offset - hy.offset) >= hx.radius + hy.radius
+                v = jnp.where(apart, 0.0, crossing_volume(hx, hy, self, packings[i], packing_y=packings[j]))
+                shared[i] = shared[i] + 0.5 * v
+                shared[j] = shared[j] + 0.5 * v
+        return jnp.stack([o - v for o, v in zip(own, shared)])
+
+    def check_points(self, points, name):
+        points = np.asarray(points, dtype=float)
+        if points.ndim == 0 or points.shape[-1] != 2:
+            raise PdjaxInputError(f"{name} must be (x, y) pairs in m, got shape {points.shape}")
+        check_range(points[..., 0], f"{name} x", 0.0, float(self.length), unit="m")
+        check_range(points[..., 1], f"{name} y", 0.0, float(self.width), unit="m")
+        return jnp.asarray(points)
+
+    def default_setup(self):
+        """The paper's plate points as fractions of the plan (off the nodal lines of its first
+        eight elastic modes): force at (1/15, 1/6), response at #1–#4."""
+        fx = jnp.asarray([0.280, 0.205, 0.020, 0.280]) / 0.3
+        fy = jnp.asarray([0.045, 0.280, 0.255, 0.255]) / 0.3
+        return TestSetup(jnp.stack([0.02 / 0.3 * self.length, 0.05 / 0.3 * self.width]),
+                         jnp.stack([fx * self.length, fy * self.width], axis=1))
 
 
 def stiffness_and_mass(plate: Plate):
@@ -279,17 +370,53 @@ def _fields(plate: Plate, coefficients, x, y, orders):
     return tuple(o[0] for o in out) if vector else out
 
 
-def paper_plate(hole_offset=0.0, hole_pitch=60e-3, line_mass=0.0, basis_size=10, material=STEEL):
-    """The paper's test plate: steel 300 × 300 × 13 mm, four 6 mm through-holes each way.
+def mode_coefficients(plate: Plate, num_modes):
+    """Ritz coefficients of the 3 rigid-body modes and the first ``num_modes`` elastic modes.
 
-    "Uniformly spaced" is read as a 60 mm pitch: hole axes at 60, 120, 180, 240 mm from an
-    edge (lateral −90, −30, 30, 90 mm), the same in x and y (Fig. 21 is missing). All
-    holes lie at depth ``hole_offset`` (default the mid-plane) so the x- and y-holes cross:
-    a 13 mm plate cannot stack two 6 mm holes with safe walls (docs/MODEL.md, packing).
-    ``line_mass`` (kg/m) adds particles along the full length of every hole.
+    The rigid modes are the M-orthonormalised functions X_0Y_0, X_1Y_0, X_0Y_1 (exact zero
+    curvature: no eigensolver noise); the elastic ones are ``modes``' columns after the
+    three (numerically) zero eigenvalues. **Returns** ``(frequencies_hz, coefficients)``,
+    (3 + num_modes,) with zeros first and (N², 3 + num_modes), cᵀMc = I.
     """
-    side, thickness, diameter = 0.3, 13e-3, 6e-3
-    lateral = tuple((k - 1.5) * hole_pitch for k in range(4))
-    holes = tuple(Hole(diameter, side, offset=hole_offset, lateral=s) for s in lateral)
-    masses = jnp.full(4, line_mass, jnp.float64)
-    return Plate(side, side, thickness, material, holes, holes, masses, masses, basis_size=basis_size)
+    n = plate.basis_size
+    f, c = modes(plate)
+    _, mass = stiffness_and_mass(plate)
+    select = jnp.eye(n * n)[:, jnp.array([0, n, 1])]
+    lower = jnp.linalg.cholesky(select.T @ mass @ select)
+    rigid = select @ jnp.linalg.inv(lower).T
+    elastic = slice(RIGID_BODY_MODES, RIGID_BODY_MODES + num_modes)
+    return (jnp.concatenate([jnp.zeros(RIGID_BODY_MODES), f[elastic]]),
+            jnp.concatenate([rigid, c[:, elastic]], axis=1))
+
+
+def _overlap(lo1, hi1, lo2, hi2):
+    return jnp.maximum(jnp.minimum(hi1, hi2) - jnp.maximum(lo1, lo2), 0.0)
+
+
+def crossing_volume(hole_x, hole_y, plate: Plate, packing, order=16, packing_y=None):
+    """Volume shared by the particle beds of an x-hole and a y-hole crossing at the same depth, m³.
+
+    With z the height from the common axis and r(z) = √(R² − z²), both beds fill
+    −R ≤ z ≤ H − R (H the fill height at ``packing``; with a different ``packing_y`` in the
+    y-hole, the overlap reaches the lower of the two fill heights, that of min(Θ_x, Θ_y));
+    at height z the x-hole's cross section covers |x − x_c| ≤ r(z) of its fill extent and
+    the y-hole's |y − y_c| ≤ r(z), so V = ∫ L_x(z) L_y(z) dz by Gauss–Legendre (exact, a
+    polynomial, when the crossing lies inside both extents or is cut at its centre: 16R³/3
+    at full packing). Differentiable in the fill extents and packings.
+    """
+    radius = jnp.minimum(hole_x.radius, hole_y.radius)
+    if packing_y is not None:
+        packing = jnp.minimum(packing, packing_y)
+    height = fill_height(packing, radius)
+    xi, wi = np.polynomial.legendre.leggauss(order)
+    half = 0.5 * height
+    z = -radius + half * (jnp.asarray(xi) + 1.0)
+    r = jnp.sqrt(jnp.maximum(radius**2 - z**2, 0.0))
+    xc = 0.5 * plate.length + hole_y.lateral  # along the x-hole
+    yc = 0.5 * plate.width + hole_x.lateral  # along the y-hole
+    lx = _overlap(xc - r, xc + r, hole_x.fill_start, hole_x.fill_end)
+    ly = _overlap(yc - r, yc + r, hole_y.fill_start, hole_y.fill_end)
+    return jnp.sum(half * jnp.asarray(wi) * lx * ly)
+
+
+_mode_coefficients = eqx.filter_jit(mode_coefficients)  # one compiled function, not many small eager ones

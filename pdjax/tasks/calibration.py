@@ -20,7 +20,6 @@ import functools
 import json
 import math
 import time
-from importlib import resources
 
 import equinox as eqx
 import jax
@@ -29,14 +28,18 @@ import numpy as np
 import optax
 
 from pdjax import paper
-from pdjax.structures.beam import Beam, paper_beam
-from pdjax.model.response import mode_bands
+from pdjax._validate import PdjaxInputError
+from pdjax.bed.closure import NAMES, UNITS, Closure, load, record
+from pdjax.structures.base import AbstractStructure
+from pdjax.structures.beam import Beam
+from pdjax.paper.specimens import paper_beam
+from pdjax.model.bands import mode_bands
 from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
 from pdjax.bed.impact import restitution_table
-from pdjax.model.linear import linear_damping
+from pdjax.model.response import linear_damping
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
-from pdjax.model.simulate import modal_system
+from pdjax.model.system import modal_system
 
 #: The model settings every calibrated prediction uses (docs/MODEL.md §13).
 SETTINGS = {
@@ -47,23 +50,14 @@ SETTINGS = {
     "resolution_hz": 1.0,
     "iterations": 4,  # fixed-point passes of the shear linearisation
 }
-NAMES = ("contact_modulus", "restitution", "pressure_scale")
-UNITS = {"contact_modulus": "Pa", "restitution": "", "pressure_scale": ""}
 
 
-class Closure(eqx.Module):
-    """The calibrated parameters of the bed (array leaves, differentiable)."""
-
-    contact_modulus: jax.Array  # Pa
-    restitution: jax.Array
-    pressure_scale: jax.Array
-
-    def system(self, beam: Beam, bed: ParticleBed | None, **kwargs):
-        """``modal_system`` of ``beam`` with ``bed`` under this closure (``kwargs`` passed on)."""
-        kwargs.setdefault("num_modes", SETTINGS["num_modes"])
-        kwargs.setdefault("spheres_per_hole", SETTINGS["spheres_per_hole"])
-        return modal_system(beam, bed, restitution=self.restitution, contact_modulus=self.contact_modulus,
-                            pressure_scale=self.pressure_scale, **kwargs)
+def system(closure: Closure, structure: AbstractStructure, beds, **kwargs):
+    """``modal_system`` of ``structure`` with ``beds`` under ``closure``, with the calibrated
+    predictions' model settings (``SETTINGS``; ``kwargs`` passed on)."""
+    kwargs.setdefault("num_modes", SETTINGS["num_modes"])
+    kwargs.setdefault("spheres_per_hole", SETTINGS["spheres_per_hole"])
+    return modal_system(structure, beds, **closure.parameters(), **kwargs)
 
 
 def _e_min():
@@ -100,7 +94,8 @@ def _data(keys, measured=None):
     return (*_configs(keys), jnp.array([table[k] for k in keys]))
 
 
-def _bands(beam):
+def beam_bands(beam):
+    """Static search bands of the calibrated predictions on ``beam`` (its empty modes)."""
     return mode_bands(modal_system(beam, None, num_modes=SETTINGS["num_modes"]).elastic_frequencies_hz(5))
 
 
@@ -112,13 +107,14 @@ def predict(closure: Closure, keys, beam: Beam | None = None, material=TUNGSTEN_
     frequencies), which are static data of the FRF's search windows.
     """
     beam = paper_beam() if beam is None else beam
-    bands = _bands(beam) if bands is None else bands
-    return _predict(closure, *_configs(keys), beam, bands, material)
+    bands = beam_bands(beam) if bands is None else bands
+    return predict_arrays(closure, *_configs(keys), beam, bands, material)
 
 
-def _predict(closure, diameters, packings, beam, bands, material=TUNGSTEN_CARBIDE):
+def predict_arrays(closure, diameters, packings, beam, bands, material=TUNGSTEN_CARBIDE):
+    """``predict`` on arrays of diameters (m) and packings (traceable: ``bands`` static)."""
     def one(diameter, packing):
-        sys = closure.system(beam, ParticleBed(material, diameter, packing))
+        sys = system(closure, beam, ParticleBed(material, diameter, packing))
         return linear_damping(sys, resolution_hz=SETTINGS["resolution_hz"], bands=bands,
                               iterations=SETTINGS["iterations"], force_rms=SETTINGS["force_rms_n"],
                               band_hz=SETTINGS["band_hz"])[1]
@@ -129,7 +125,7 @@ def _predict(closure, diameters, packings, beam, bands, material=TUNGSTEN_CARBID
 def residuals(theta, diameters, packings, measured, beam, bands):
     """log10(ζ_pred/ζ_exp) for every value, flattened (predictions clipped to [1e-5, 0.5]);
     ``diameters`` (m), ``packings`` and ``measured`` (configurations, 5) are arrays."""
-    zeta = _predict(from_unconstrained(theta), diameters, packings, beam, bands)
+    zeta = predict_arrays(from_unconstrained(theta), diameters, packings, beam, bands)
     return (jnp.log10(jnp.clip(zeta, 1e-5, 0.5)) - jnp.log10(measured)).ravel()
 
 
@@ -138,7 +134,7 @@ def _paper_fit_functions():
     """Jitted L-BFGS step and residual Jacobian on the paper's beam, built once: the data
     are arguments, so refits on other subsets of the same size reuse the compilation."""
     beam = paper_beam()
-    bands = _bands(beam)
+    bands = beam_bands(beam)
     optimiser = optax.lbfgs()
 
     def loss(theta, *data):
@@ -212,8 +208,8 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
     keys = tuple(sorted(table) if keys is None else keys)
     missing = [k for k in keys if k not in table]
     if missing:
-        raise ValueError(f"keys {missing} have no measured values (withheld or unknown); "
-                         f"allowed: {sorted(table)}")
+        raise PdjaxInputError(f"keys {missing} have no measured values (withheld or unknown); "
+                              f"allowed: {sorted(table)}")
     data = _data(keys, table)
     optimiser, step, _, loss = _paper_fit_functions()
     theta = to_unconstrained(default_start() if start is None else start)
@@ -239,7 +235,7 @@ def calibrate(keys=None, start: Closure | None = None, max_steps=40, tol=1e-7, p
 def leave_one_out(fit: Fit, max_steps=12, tol=1e-6, progress=None):
     """Refit without each configuration in turn (from ``fit``'s closure) and predict it.
 
-    Each refit runs in a fresh process (``python -m pdjax.tasks.calibration --without D,THETA``):
+    Each refit runs in a fresh process (``pdjax --no-cache calibrate --without D,THETA``):
     a second large jitted fit in the process of a first one has been seen to hang in
     XLA's CPU runtime (docs/MODEL.md §13). **Returns** {key: [ζ modes 1–5]} of
     out-of-sample predictions.
@@ -251,8 +247,8 @@ def leave_one_out(fit: Fit, max_steps=12, tol=1e-6, progress=None):
     start = json.dumps({n: float(getattr(fit.closure, n)) for n in NAMES})
     out = {}
     for i, key in enumerate(fit.keys):
-        command = [sys.executable, "-m", "pdjax.tasks.calibration", "--without", f"{key[0]},{key[1]}", "--start", start,
-                   "--max-steps", str(max_steps), "--tol", str(tol)]
+        command = [sys.executable, "-m", "pdjax.app.cli", "--no-cache", "calibrate", "--without", f"{key[0]},{key[1]}",
+                   "--start", start, "--max-steps", str(max_steps), "--tol", str(tol)]
         proc = subprocess.run(command, env={**os.environ, "EQX_ON_ERROR": "nan"}, capture_output=True, text=True,
                               timeout=3600)
         if proc.returncode != 0:
@@ -287,75 +283,48 @@ def to_json(fit: Fit, loo=None, seconds=None):
     return record
 
 
-def load(path=None) -> Closure:
-    """The shipped (or ``path``'s) calibrated closure."""
-    values = record(path)["closure"]
-    return Closure(*(jnp.asarray(values[n], jnp.float64) for n in NAMES))
+def run(out="pdjax/data/calibration.json", leave_one_out_refits=False, max_steps=40, tol=1e-7, without=None,
+        start=None, progress=None):
+    """Refit the closure and write its record to ``out`` (``pdjax calibrate``; run it with
+    ``EQX_ON_ERROR=nan``, as ``optimise/calibrate.py`` and ``pdjax reproduce --recalibrate`` do).
 
-
-def record(path=None):
-    """The whole calibration record (closure, uncertainty, scores, leave-one-out)."""
-    if path is not None:
-        with open(path) as f:
-            return json.load(f)
-    return _shipped()
-
-
-@functools.cache
-def _shipped_text():
-    return resources.files("pdjax").joinpath("data/calibration.json").read_text()
-
-
-def _shipped():
-    return json.loads(_shipped_text())
-
-
-def main(argv=None):
-    """``python -m pdjax.tasks.calibration [--leave-one-out] [--out FILE] [--max-steps N]``: refit
-    and write the record (run with ``EQX_ON_ERROR=nan``, as ``optimise/calibrate.py`` and
-    ``pdjax reproduce --recalibrate`` do)."""
-    import argparse
-    import sys
-
+    **Arguments:** ``leave_one_out_refits`` also refits without each configuration in turn
+    and records its out-of-sample prediction (``leave_one_out``);
+    at most ``max_steps`` L-BFGS steps, stopping when the loss improves by less than ``tol``;
+    ``start`` {name: value} of ``NAMES``, the starting closure (default ``default_start()``);
+    ``progress(text)`` receives progress lines. With ``without`` = (diameter_mm, Θ), refits
+    without that configuration instead, writes nothing and **returns** {"without", "closure",
+    "prediction"} (one refit of ``leave_one_out``); otherwise **returns** the written record.
+    """
     from pdjax import io
 
-    parser = argparse.ArgumentParser(prog="python -m pdjax.tasks.calibration", description=main.__doc__.splitlines()[0])
-    parser.add_argument("--leave-one-out", action="store_true", help="also refit without each configuration")
-    parser.add_argument("--out", default="pdjax/data/calibration.json", help="where to write the record")
-    parser.add_argument("--max-steps", type=int, default=40, help="L-BFGS steps at most (default 40)")
-    parser.add_argument("--tol", type=float, default=1e-7, help="stop when the loss improves by less (default 1e-7)")
-    parser.add_argument("--without", metavar="D_MM,THETA", default=None,
-                        help="refit without this configuration and print its prediction as JSON (leave-one-out)")
-    parser.add_argument("--start", metavar="JSON", default=None, help="starting closure, e.g. the full fit's")
-    args = parser.parse_args(argv)
     clock = time.time()
-
-    def say(text):
-        print(text, file=sys.stderr, flush=True)
-
-    start = None if args.start is None else Closure(**{n: jnp.asarray(v) for n, v in json.loads(args.start).items()})
-    if args.without is not None:
-        left = tuple(float(v) for v in args.without.split(","))
+    say = progress or (lambda text: None)
+    if start is not None:
+        if sorted(start) != sorted(NAMES):
+            raise PdjaxInputError(f"start = {start!r} must give exactly {', '.join(NAMES)}")
+        start = Closure(**{n: jnp.asarray(float(start[n])) for n in NAMES})
+    if without is not None:
+        left = tuple(float(v) for v in without)
         keys = [k for k in sorted(paper.table4("experiment")) if k != left]
-        sub = calibrate(keys, start=start, max_steps=args.max_steps, tol=args.tol, uncertainty=False)
+        if len(keys) == len(paper.table4("experiment")):
+            raise PdjaxInputError(f"without = {left} is not one of the measured configurations "
+                                  f"{sorted(paper.table4('experiment'))}")
+        sub = calibrate(keys, start=start, max_steps=max_steps, tol=tol, uncertainty=False)
         beam = paper_beam()
-        bands = _bands(beam)  # jitted with them as constants: eagerly the prediction runs op by op (minutes)
+        bands = beam_bands(beam)  # jitted with them as constants: eagerly the prediction runs op by op (minutes)
         prediction = [float(z) for z in np.asarray(jax.jit(lambda c: predict(c, [left], beam, bands=bands))(
             sub.closure))[0]]
-        print(json.dumps({"without": list(left), "closure": {n: float(getattr(sub.closure, n)) for n in NAMES},
-                          "prediction": prediction}))
-        return
-    fit = calibrate(start=start, max_steps=args.max_steps, tol=args.tol,
+        return {"without": list(left), "closure": {n: float(getattr(sub.closure, n)) for n in NAMES},
+                "prediction": prediction}
+    fit = calibrate(start=start, max_steps=max_steps, tol=tol,
                     progress=lambda s, v, t: say(f"  step {s:2d}  loss {v:.6f}  {t:.0f} s"))
     say(f"closure {to_json(fit)['closure']}  std {fit.std()}")
     loo = None
-    if args.leave_one_out:
+    if leave_one_out_refits:
         loo = leave_one_out(fit, progress=lambda i, n, k: say(f"  leave-one-out [{i}/{n}] without {k}"))
     rec = to_json(fit, loo, seconds=round(time.time() - clock, 1))
-    io.write_json(args.out, rec)
+    io.write_json(out, rec)
     say(f"score {rec['score']}" + (f"  leave-one-out {rec['leave_one_out']['score']}" if loo else ""))
-    say(f"wrote {args.out} in {time.time() - clock:.0f} s")
-
-
-if __name__ == "__main__":
-    main()
+    say(f"wrote {out} in {time.time() - clock:.0f} s")
+    return rec

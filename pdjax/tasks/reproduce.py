@@ -15,20 +15,14 @@ import numpy as np
 
 from pdjax.tasks import calibration
 from pdjax import io, paper
-from pdjax.structures.beam import paper_beam
+from pdjax.paper.specimens import paper_beam
 from pdjax.model.frf import half_power_fit
+from pdjax.model.bands import lines
 from pdjax.model.linear import linear_frf, linear_response
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed, particle_mass
 
-DIAMETERS_MM = (0.1, 0.3, 0.5)
-PACKINGS = (0.5, 0.9, 1.0)
-KEYS = tuple((d, p) for d in DIAMETERS_MM for p in PACKINGS)
-
-
-def _lines(bands):
-    lo, hi = bands
-    return jnp.arange(0.5 * float(lo[0]), float(hi[-1]), calibration.SETTINGS["resolution_hz"])
+DIAMETERS_MM, PACKINGS, KEYS = paper.DIAMETERS_MM, paper.PACKINGS, paper.KEYS
 
 
 def _evaluate(closure, beam, bands, freqs, diameter, packing):
@@ -38,7 +32,7 @@ def _evaluate(closure, beam, bands, freqs, diameter, packing):
     ``predictions`` compiles it with them as constants."""
     s = calibration.SETTINGS
     kwargs = {"force_rms": s["force_rms_n"], "band_hz": s["band_hz"], "iterations": s["iterations"]}
-    sys_ = closure.system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, packing))
+    sys_ = calibration.system(closure, beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, packing))
     frf, power = linear_response(sys_, freqs, **kwargs)  # one solve for both
     frf = frf[0]
     fz = [half_power_fit(freqs, frf, a, b) for a, b in zip(*bands)]
@@ -50,8 +44,8 @@ def predictions(closure=None, keys=KEYS, progress=None):
     power)} plus the lines ``freqs`` (Hz) and the empty beam's accelerance ``empty``."""
     closure = calibration.load() if closure is None else closure
     beam = paper_beam()
-    bands = calibration._bands(beam)
-    freqs = _lines(bands)
+    bands = calibration.beam_bands(beam)
+    freqs = lines(bands, calibration.SETTINGS["resolution_hz"])
     out = {}
     evaluate = eqx.filter_jit(lambda c, f, d, p: _evaluate(c, beam, bands, f, d, p))  # one compilation
     for i, key in enumerate(keys):
@@ -60,7 +54,7 @@ def predictions(closure=None, keys=KEYS, progress=None):
         f, z, frf, power = evaluate(closure, freqs, jnp.asarray(key[0] * 1e-3), jnp.asarray(key[1]))
         out[key] = {"frequency_hz": np.asarray(f), "zeta": np.asarray(z), "frf": np.asarray(frf),
                     "power": {k: float(v) for k, v in power.items()}}
-    empty = closure.system(beam, None)
+    empty = calibration.system(closure, beam, None)
     s = calibration.SETTINGS
     empty_frf = linear_frf(empty, freqs, force_rms=s["force_rms_n"], band_hz=s["band_hz"])[0]
     return out, np.asarray(freqs), np.asarray(empty_frf)
@@ -196,7 +190,7 @@ def reproduce(out_dir="out/reproduce", recalibrate=False, leave_one_out=False, p
         # callbacks otherwise (docs/MODEL.md §13).
         say("calibrating the closure (L-BFGS over the visible Table-4 values) ...")
         path = os.path.join(out_dir, "calibration.json")
-        command = [sys.executable, "-m", "pdjax.tasks.calibration", "--out", path]
+        command = [sys.executable, "-m", "pdjax.app.cli", "--no-cache", "calibrate", "--out", path]
         if leave_one_out:
             command.append("--leave-one-out")
         proc = subprocess.Popen(command, env={**os.environ, "EQX_ON_ERROR": "nan"}, stderr=subprocess.PIPE, text=True)

@@ -32,17 +32,17 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from pdjax import paper
+from pdjax._validate import PdjaxInputError
 from pdjax.tasks import calibration
-from pdjax.structures.beam import paper_beam
+from pdjax.paper.specimens import paper_beam
 from pdjax.model.frf import half_power_fit
 from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 
 #: The Table-4 sweep: 3 diameters (mm) × 3 packings, each at the 3 measurement points.
-DIAMETERS_MM = (0.1, 0.3, 0.5)
-PACKINGS = (0.5, 0.9, 1.0)
-TABLE4_KEYS = tuple((d, p) for d in DIAMETERS_MM for p in PACKINGS)
+DIAMETERS_MM, PACKINGS, TABLE4_KEYS = paper.DIAMETERS_MM, paper.PACKINGS, paper.KEYS
 
 
 class Problem(eqx.Module):
@@ -61,7 +61,7 @@ class Problem(eqx.Module):
         modes whose band ends below it). Cached: the same
         arguments give the same object, so its compiled functions are reused."""
         beam = paper_beam()
-        lo, hi = (tuple(float(x) for x in b) for b in calibration._bands(beam))
+        lo, hi = (tuple(float(x) for x in b) for b in calibration.beam_bands(beam))
         res = calibration.SETTINGS["resolution_hz"] if resolution_hz is None else resolution_hz
         top = hi[-1] if top_hz is None else float(top_hz)
         keep = [i for i in range(len(hi)) if hi[i] <= top]  # modes whose whole band is on the grid
@@ -75,7 +75,7 @@ def predict_one(closure, problem: Problem, diameter, packing, spectral=True):
     for one design (traceable); ``spectral`` (static): the lines by eigen-expansion
     (``pdjax.model.linear._response``; ~3× faster than the LU route, the same ζ to ~1e-11)."""
     s = calibration.SETTINGS
-    system = closure.system(problem.beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, packing))
+    system = calibration.system(closure, problem.beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, packing))
     frf = linear_frf(system, problem.freqs, force_rms=s["force_rms_n"], band_hz=s["band_hz"],
                      iterations=s["iterations"], spectral=spectral)
     return jnp.stack([jnp.stack([half_power_fit(problem.freqs, frf[m], a, b)[1] for a, b in zip(*problem.bands)])
@@ -149,7 +149,7 @@ def evaluate(diameters, packings, closure=None, problem=None, chunk=8, mesh=None
     d = np.atleast_1d(np.asarray(diameters, np.float64))
     p = np.atleast_1d(np.asarray(packings, np.float64))
     if d.shape != p.shape or d.ndim != 1 or d.size == 0:
-        raise ValueError(f"diameters and packings must be equal-length 1-D sequences, got {d.shape} and {p.shape}")
+        raise PdjaxInputError(f"diameters and packings must be equal-length 1-D sequences, got {d.shape} and {p.shape}")
     for value in d:  # concrete validation here: clear messages before anything is traced
         ParticleBed(TUNGSTEN_CARBIDE, float(value), 1.0)
     for value in p:

@@ -29,7 +29,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from pdjax._validate import check_range
+from pdjax._validate import PdjaxInputError, check_range
 from pdjax.bed.impact import (
     CONTACT_SMOOTHING,
     damping_coefficient,
@@ -41,7 +41,7 @@ from pdjax.bed.material import STEEL, Material
 from pdjax.bed.packing import Hole, ParticleBed, check_bed_in_hole, particle_mass
 from pdjax.bed.pressure import GRAVITY
 from pdjax.bed.shear import shear_energy_per_cycle
-from pdjax.model.simulate import closure_defaults
+from pdjax.bed.closure import closure_defaults
 
 #: Accepted excitation: frequency (Hz) and peak wall acceleration Γ (in g, lower end open).
 FREQUENCY_RANGE = (1.0, 2.0e4)
@@ -147,7 +147,7 @@ def segment_dissipation(bed: ParticleBed, frequency, gamma, hole_diameter=6e-3, 
     ``bed_mass_per_m`` (kg/m), ``amplitude_m``, ``ledger_residual``.
     """
     if not 2 <= average_cycles < cycles:
-        raise ValueError(f"average_cycles = {average_cycles} must be in [2, cycles = {cycles})")
+        raise PdjaxInputError(f"average_cycles = {average_cycles} must be in [2, cycles = {cycles})")
     spheres, r, amplitude = segment_response(bed, frequency, gamma, hole_diameter, wall, count, hole_length,
                                              restitution, contact_modulus, cycles, **solver)
     if int(r.status) != 0:

@@ -86,7 +86,8 @@ def beam_estimate(rs, data):
     """
     from pdjax import paper
     from pdjax.tasks.audit import audit
-    from pdjax.structures.beam import free_free_shapes, paper_beam
+    from pdjax.structures.beam import free_free_shapes
+    from pdjax.paper.specimens import paper_beam
     from pdjax.bed.packing import particle_mass
     from pdjax.bed.shear import fill_quadrature
 
@@ -129,7 +130,7 @@ def beam_cost(rs, data):
     count from the 0.5 mm baseline runs (median wall s per simulated ms per particle), at
     the DEM's 5 GPa and at solid WC (600 GPa: time step ∝ E^(-1/2), 11x more steps).
     **Returns** a dict."""
-    from pdjax.structures.beam import paper_beam
+    from pdjax.paper.specimens import paper_beam
     from pdjax.bed.packing import particle_mass
 
     base = [r for r in rs if r["diameter_mm"] == 0.5 and baseline(r, data)]

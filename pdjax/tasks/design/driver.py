@@ -1,0 +1,175 @@
+"""The optimiser driver: optax Adam or L-BFGS over any design space, from seeded starts per
+material, with atomic checkpoints, exact resume and progress lines.
+
+Everything here takes an ``AbstractDesignSpace`` and uses only its interface
+(``evaluate``, ``starts``, ``check_budget``), so one driver serves the beam and the plate.
+"""
+
+import json
+import math
+import os
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from pdjax import io
+from pdjax._validate import PdjaxInputError
+from pdjax.tasks.design.objectives import loss_from
+from pdjax.tasks.design.space import AbstractDesignSpace, as_material
+
+
+def make_optimiser(method, learning_rate):
+    """optax Adam at ``learning_rate`` ("adam") or optax L-BFGS with its line search ("lbfgs")."""
+    if method == "adam":
+        return optax.adam(learning_rate)
+    if method == "lbfgs":
+        return optax.lbfgs()
+    raise PdjaxInputError(f"method = {method!r} is not one of 'adam', 'lbfgs'")
+
+
+_STEPS = {}
+
+
+def make_step(space: AbstractDesignSpace, loss_fn, method, learning_rate, key=None):
+    """**Returns** ``(optimiser, step, final_loss)``: a jitted ``step(design, state, material)
+    -> (design, state, loss)`` (a step whose loss or gradient is not finite leaves the design
+    unchanged; its loss is reported as NaN) and a jitted ``final_loss(design, material)``.
+    With a hashable ``key`` the compiled functions are reused by later calls with the same
+    key, space, method and learning rate."""
+    if key is not None and (key, space, method, learning_rate) in _STEPS:
+        return _STEPS[key, space, method, learning_rate]
+    optimiser = make_optimiser(method, learning_rate)
+
+    def loss(design, material):
+        return loss_fn(space.evaluate(design, material))
+
+    @eqx.filter_jit
+    def step(design, state, material):
+        def f(d):
+            return loss(d, material)
+
+        if method == "lbfgs":
+            value, grad = optax.value_and_grad_from_state(f)(design, state=state)
+            updates, new_state = optimiser.update(grad, state, design, value=value, grad=grad, value_fn=f)
+        else:
+            value, grad = jax.value_and_grad(f)(design)
+            updates, new_state = optimiser.update(grad, state, design)
+        ok = jnp.isfinite(value) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grad)]))
+        new_design = jax.tree.map(lambda a, b: jnp.where(ok, a, b), optax.apply_updates(design, updates), design)
+        new_state = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new_state, state)
+        return new_design, new_state, jnp.where(ok, value, jnp.nan)
+
+    final_loss = eqx.filter_jit(loss)
+    if key is not None:
+        _STEPS[key, space, method, learning_rate] = optimiser, step, final_loss
+    return optimiser, step, final_loss
+
+
+def save_checkpoint(path, meta, trees):
+    """Atomically write ``meta`` (JSON-able) and the leaves of ``trees`` {name: pytree} to an npz."""
+    arrays = {"meta": np.asarray(json.dumps(meta))}
+    for name, tree in trees.items():
+        for k, leaf in enumerate(jax.tree.leaves(tree)):
+            arrays[f"{name}/{k}"] = np.asarray(leaf)
+    with io.atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+
+
+def load_checkpoint(path, templates):
+    """Inverse of ``save_checkpoint``: ``(meta, {name: pytree})`` rebuilt on ``templates``."""
+    with np.load(path, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+        trees = {}
+        for name, template in templates.items():
+            count = len(jax.tree.leaves(template))
+            if f"{name}/0" in data or count == 0:
+                leaves = [jnp.asarray(data[f"{name}/{k}"]) for k in range(count)]
+                trees[name] = jax.tree.unflatten(jax.tree.structure(template), leaves)
+    return meta, trees
+
+
+def run(space: AbstractDesignSpace, objective, materials=("tungsten_carbide",), method="adam", steps=30,
+        num_starts=2, seed=0, learning_rate=0.1, start_scale=1.0, checkpoint=None, checkpoint_every=5,
+        resume=False, config=None, progress=print, stop_after=None):
+    """Optimise ``objective`` = ``(value_fn, sense)`` over ``space`` for every material in
+    ``materials``, from ``num_starts`` starts each (``space.starts``), ``steps`` iterations
+    of ``method`` ("adam" or "lbfgs").
+
+    With ``checkpoint`` (a ``.npz`` path) the whole study state is written atomically every
+    ``checkpoint_every`` steps and at the end of each run; ``resume=True`` continues from it
+    (its ``config`` hash must match) and reaches the same result as an uninterrupted run.
+    ``stop_after`` (total steps, for tests) stops early as an interruption would.
+    **Returns** ``{"runs": [...], "best": {...}}`` where each run has ``material``, ``start``,
+    ``history`` (loss per step), ``design`` (the space's unconstrained design), ``loss``;
+    ``None`` when ``stop_after`` stopped it.
+    """
+    value_fn, sense = objective
+    loss_fn = loss_from(value_fn, sense)
+    optimiser, step, final_loss = make_step(space, loss_fn, method, learning_rate, key=objective)
+    for name in materials:
+        space.check_budget(name)
+    plan = [(name, k) for name in materials for k in range(num_starts)]
+    inits = space.starts(num_starts, seed, start_scale)
+    chash = io.config_hash(config or {})
+    done, current = [], None  # finished runs; (index, design, state, history) of the one in progress
+    if resume and checkpoint and os.path.exists(checkpoint):
+        template = inits[0]
+        templates = {"design": template, "state": optimiser.init(template)}
+        templates.update({f"done{i}": template for i in range(len(plan))})
+        meta, trees = load_checkpoint(checkpoint, templates)
+        if meta["config_hash"] != chash:
+            raise PdjaxInputError(f"checkpoint {checkpoint} was written by another configuration "
+                                  f"(hash {meta['config_hash']} != {chash}): remove it or drop --resume")
+        done = [dict(r, design=trees[f"done{i}"]) for i, r in enumerate(meta["done"])]
+        if meta["current"] is not None:
+            current = (meta["current"]["index"], trees["design"], trees["state"], meta["current"]["history"])
+        progress(f"resumed from {checkpoint}: {len(done)} run(s) done"
+                 + (f", run {current[0] + 1} at step {len(current[3])}" if current else ""))
+    elif resume:
+        progress(f"no checkpoint at {checkpoint}: starting from the beginning")
+    total = 0
+    clock = time.time()
+
+    def write(cur):
+        if not checkpoint:
+            return
+        meta = {"config_hash": chash, "done": [{k: v for k, v in r.items() if k != "design"} for r in done],
+                "current": None if cur is None else {"index": cur[0], "history": cur[3]}}
+        trees = {f"done{i}": r["design"] for i, r in enumerate(done)}
+        if cur is not None:
+            trees.update(design=cur[1], state=cur[2])
+        save_checkpoint(checkpoint, meta, trees)
+
+    for index in range(len(done), len(plan)):
+        name, k = plan[index]
+        material = as_material(name)
+        if current is not None and current[0] == index:
+            _, design, state, history = current
+        else:
+            design, history = inits[k], []
+            state = optimiser.init(design)
+        while len(history) < steps:
+            if stop_after is not None and total >= stop_after:
+                write((index, design, state, history))
+                return None
+            design, state, value = step(design, state, material)
+            history.append(float(value))
+            total += 1
+            progress(f"[{name} start {k + 1}/{num_starts}] step {len(history):3d}/{steps}  loss {history[-1]:+.6f}  "
+                     f"{time.time() - clock:6.1f} s")
+            if len(history) % checkpoint_every == 0 and len(history) < steps:
+                write((index, design, state, history))
+        final = float(final_loss(design, material))
+        done.append({"material": name, "start": k, "history": history, "loss": final, "design": design})
+        current = None
+        write(None)
+    best = min(done, key=lambda r: r["loss"] if math.isfinite(r["loss"]) else math.inf)
+    return {"runs": done, "best": best}
+
+
+__all__ = ["load_checkpoint", "make_optimiser", "make_step", "run", "save_checkpoint"]
