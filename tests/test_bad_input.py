@@ -21,6 +21,7 @@ from pdjax.bed import impact, packing
 from pdjax.structures import plate
 from pdjax._validate import PdjaxInputError
 from pdjax.structures.beam import Beam, Section
+from pdjax import paper
 from pdjax.paper.specimens import paper_beam
 from pdjax.app.cli import main
 from pdjax.model.response import frf_damping
@@ -180,9 +181,9 @@ CASES = [
      "hole x0 wall (side)", "-0.001 m", "[0.0005, inf)", "m"),
     ("plate-line-mass-negative", lambda: _plate(holes_x=(Hole(6e-3, 0.3),), line_mass_x=(-1.0,)),
      PdjaxInputError, "line_mass_x", "-1 kg/m", "[0, inf)", "kg/m"),
-    ("paper-plate-hole-offset", lambda: plate.paper_plate(hole_offset=4e-3, basis_size=3), PdjaxInputError,
+    ("paper-plate-hole-offset", lambda: paper.paper_plate(hole_offset=4e-3, basis_size=3), PdjaxInputError,
      "hole x0 wall (top/bottom)", "-0.0005 m", "[0.0005, inf)", "m"),
-    ("paper-plate-hole-pitch", lambda: plate.paper_plate(hole_pitch=5e-3, basis_size=3), PdjaxInputError,
+    ("paper-plate-hole-pitch", lambda: paper.paper_plate(hole_pitch=5e-3, basis_size=3), PdjaxInputError,
      "wall between holes x0 and x1", "-0.001 m", "[0.0005, inf)", "m"),
     # packing functions
     ("fill-height-theta-zero", lambda: packing.fill_height(0.0, 3e-3), PdjaxInputError,

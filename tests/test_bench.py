@@ -76,7 +76,7 @@ def test_cli_cache_is_used_and_switched_off(tmp_path):
     assert first.returncode == 0, first.stderr[-2000:]
     names = os.listdir(used)
     # the calibrated route's compiled function is stored: no host callback blocks it
-    assert any(n.startswith("jit_linear_damping") for n in names), names
+    assert any(n.startswith("jit_damping") for n in names), names
     assert any(n.startswith("jit__assemble") for n in names), names
     second = _cli(args, {"PDJAX_CACHE_DIR": str(used)})
     assert second.returncode == 0

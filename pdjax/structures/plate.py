@@ -244,7 +244,7 @@ class Plate(AbstractStructure):
             raise PdjaxInputError(f"{name} must be (x, y) pairs in m, got shape {points.shape}")
         check_range(points[..., 0], f"{name} x", 0.0, float(self.length), unit="m")
         check_range(points[..., 1], f"{name} y", 0.0, float(self.width), unit="m")
-        return jnp.asarray(points)
+        return points  # concrete (NumPy), also under jit
 
     def default_setup(self):
         """The paper's plate points as fractions of the plan (off the nodal lines of its first
