@@ -17,13 +17,10 @@ from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 from pdjax.paper.specimens import paper_plate
-from pdjax.model.plate_system import (
-    POINT_2,
-    POINT_4,
-    particle_mass,
-    plate_damping,
-    plate_system,
-)
+from pdjax.model.bands import search_bands
+from pdjax.model.response import damping
+from pdjax.paper import POINT_2, POINT_4
+from pdjax.paper import arrangement_system as plate_system
 
 plate = paper_plate(basis_size=12)
 bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)
@@ -32,9 +29,9 @@ frf = jax.jit(linear_frf)
 curves = {}
 for name in ("empty", "full", "partial"):
     sys = plate_system(plate, None if name == "empty" else bed, "full" if name == "empty" else name)
-    print(f"{name}: particle mass {float(particle_mass(sys)) * 1e3:.1f} g")
+    print(f"{name}: particle mass {float(sys.particle_mass) * 1e3:.1f} g")
     for label, m in (("#2", POINT_2), ("#4", POINT_4)):
-        f, z = plate_damping(sys, measurement=m)
+        f, z = damping(sys, "linear", 8, m, search_bands(sys, 8, "resonances"))
         print(f"  point {label}: f " + " ".join(f"{x:7.1f}" for x in np.asarray(f)))
         print(f"  point {label}: ζ " + " ".join(f"{x:7.4f}" for x in np.asarray(z)))
     curves[name] = np.asarray(frf(sys, freqs))

@@ -21,7 +21,10 @@ from pdjax import io
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 from pdjax.paper.specimens import paper_plate
-from pdjax.model.plate_system import POINT_2, particle_mass, plate_damping, plate_system
+from pdjax.model.bands import search_bands
+from pdjax.model.response import damping
+from pdjax.paper import POINT_2
+from pdjax.paper import arrangement_system as plate_system
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")
@@ -40,8 +43,8 @@ for fr in fractions:
     layouts[f"partial {fr:.1f}"] = plate_system(plate, bed, "partial", num_modes=10, partial_fraction=fr)
 results = {}
 for name, sys in layouts.items():
-    f, z = plate_damping(sys, modes=MODES, measurement=POINT_2)
-    results[name] = (float(particle_mass(sys)), np.asarray(f), np.asarray(z))
+    f, z = damping(sys, "linear", MODES, POINT_2, search_bands(sys, MODES, "resonances"))
+    results[name] = (float(sys.particle_mass), np.asarray(f), np.asarray(z))
     print(f"{name:>12}: {results[name][0] * 1e3:6.1f} g  zeta " + " ".join(f"{x:.4f}" for x in results[name][2]))
 
 # %% [markdown]

@@ -1,14 +1,16 @@
-"""Shared constants and helpers for the pdjax test-suite.
+"""Shared fixtures of the pdjax test-suite; plain helpers and constants are in ``helpers.py``
+(``from helpers import ...``; the names below stay importable ``from conftest import ...``).
 
-Importing pdjax first switches JAX to float64, which every tolerance below relies on.
+Importing pdjax first switches JAX to float64, which every tolerance relies on.
 """
 
-import json
 import os
 
 import jax
+import pytest
 
 import pdjax  # noqa: F401  (enables jax_enable_x64 before any array is created)
+from helpers import BEAM_LENGTH, HOLE_DIAMETER, HOLE_RADIUS, ROOT, central_difference, run_study  # noqa: F401
 
 assert jax.config.jax_enable_x64, "importing pdjax must enable float64"
 
@@ -16,29 +18,21 @@ assert jax.config.jax_enable_x64, "importing pdjax must enable float64"
 # cache's own tests run the CLI in subprocesses with an explicit environment.
 os.environ.setdefault("PDJAX_NO_CACHE", "1")
 
-#: The paper's beam hole: 6 mm diameter, 500 mm long (Section 7).
-HOLE_DIAMETER = 6e-3
-HOLE_RADIUS = 0.5 * HOLE_DIAMETER
-BEAM_LENGTH = 0.5
+#: Ritz basis of the small plate fixture (64 functions): enough for its first modes, fast.
+PLATE_BASIS = 8
 
 
-def run_study(config_text, tmp_path, capsys):
-    """``pdjax optimise`` on ``config_text`` in ``tmp_path``, quietly: checks it exits 0,
-    reports its improvement factor and writes every output file; **returns** (out folder,
-    result.json record)."""
-    from pdjax.app.cli import main
+@pytest.fixture(scope="session")
+def beam():
+    """The paper's beam (``paper.paper_beam``), built once per test process."""
+    from pdjax.paper.specimens import paper_beam
 
-    config = tmp_path / "tiny.toml"
-    config.write_text(config_text)
-    out = tmp_path / "out"
-    assert main(["optimise", "--config", str(config), "--out", str(out), "--quiet"]) == 0
-    assert "improvement factor" in capsys.readouterr().out
-    for name in ("result.json", "result.csv", "convergence.png", "design.png", "checkpoint.npz"):
-        assert (out / name).stat().st_size > 0
-    return out, json.loads((out / "result.json").read_text())
+    return paper_beam()
 
 
-def central_difference(f, x, step):
-    """(f(x + h) - f(x - h)) / 2h with a float step, evaluated in float64."""
-    return (float(f(x + step)) - float(f(x - step))) / (2.0 * step)
+@pytest.fixture(scope="session")
+def plate():
+    """The paper's plate on a small Ritz basis (``paper.paper_plate(basis_size=PLATE_BASIS)``)."""
+    from pdjax.paper.specimens import paper_plate
 
+    return paper_plate(basis_size=PLATE_BASIS)

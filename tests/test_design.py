@@ -1,6 +1,6 @@
 """Design optimisation over both design spaces (pdjax.tasks.design, pdjax.app.study, ``pdjax optimise``):
 gradients against finite differences and finite at the box's edges, feasibility by construction,
-the budget's scale, exact resume, improvement, the plate's traced system against ``plate_system``,
+the budget's scale, exact resume, improvement, the plate's traced system against ``paper.arrangement_system``,
 the time-domain check, config errors, the CLI study end to end.
 
 Small models only: beam with two holes, five modes, one sphere per hole, four shear nodes, 2 Hz
@@ -254,18 +254,18 @@ def test_traced_plate_system_equals_plate_system_at_the_papers_arrangements(spac
     """Masses equal to rounding; every sphere and shear array of the filled holes equal to
     1e-9 (the 1 µm extent floor changes a real fill by (1 µm/ℓ)²/2); the empty holes of
     the partial arrangement carry spheres of ≤ 0.3 mg in total."""
-    from pdjax.model.plate_system import particle_mass, plate_system
+    from pdjax.paper import arrangement_system
 
     space = spaces["plate"]
     physical = space.paper_physical(arrangement)
     sys = eqx.filter_jit(lambda p: space.system(p, WC))(physical)
-    ref = plate_system(space.modes.plate, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), arrangement,
+    ref = arrangement_system(space.modes.plate, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), arrangement,
                        num_modes=space.num_modes, spheres_per_hole=space.spheres_per_hole,
                        shear_nodes=space.shear_nodes)
-    if arrangement == "partial":  # plate_system gives a 4/5 fill round(0.8 × spheres) spheres: 1 here too
+    if arrangement == "partial":  # arrangement_system gives a 4/5 fill round(0.8 × spheres) spheres: 1 here too
         assert ref.num_spheres == 6
     mass = float(space.particle_mass(physical, WC))
-    assert mass == pytest.approx(float(particle_mass(ref)), rel=1e-13)
+    assert mass == pytest.approx(float(ref.particle_mass), rel=1e-13)
     assert mass == pytest.approx(0.6678 if arrangement == "full" else 0.4016, abs=1e-4)
     filled = np.flatnonzero(np.asarray(physical.fill_end - physical.fill_start) > 0)
     c = space.spheres_per_hole

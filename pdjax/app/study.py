@@ -223,7 +223,9 @@ def _plate_plots(out_dir, record, space):
     import matplotlib.pyplot as plt
     from matplotlib.colors import Normalize
 
-    from pdjax.model.plate_system import EXCITATION_XY, MEASUREMENT_XY
+    from pdjax.paper import PLATE_SETUP
+
+    EXCITATION_XY, MEASUREMENT_XY = np.asarray(PLATE_SETUP.excitation), np.asarray(PLATE_SETUP.measurement)
 
     sign = -1 if record["objective"]["sense"] == "max" else 1
     convergence_figure(out_dir, record, f"plate, convergence, objective {record['objective']['name']}",

@@ -27,9 +27,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax._validate import concrete, check_range, error_if
+from pdjax._validate import check_range
 from pdjax.bed.impact import resting_contact, wall_contacts
 from pdjax.bed.shear import shear_traction, stick_dissipation, stick_rate
+from pdjax.model.results import RESULTS, check, from_diffrax
 from pdjax.model.system import ModalSystem
 
 def _sphere_forces(sys: ModalSystem, u, v):
@@ -108,12 +109,12 @@ class Response(eqx.Module):
     power: dict
     stored: Float[Array, " T"]
     num_steps: Array
-    status: Array
+    status: RESULTS
 
     @property
     def ok(self):
-        """True where the solve reached the end (``status`` 0; 1 = max_steps, 2 = other failure)."""
-        return self.status == 0
+        """True where the solve reached the end (``status`` is ``RESULTS.successful``)."""
+        return self.status == RESULTS.successful
 
     def ledger_residual(self):
         """(work − stored − dissipation) / max|work|: the ledger's closure error over time."""
@@ -161,7 +162,7 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
     ``max_steps`` (static; default ``default_max_steps``); ``adjoint`` for gradients
     (default diffrax's recursive checkpointing); ``progress`` prints a text progress meter;
     ``throw`` (static) raises on failure, otherwise the failure is only recorded in
-    ``Response.status`` (for batches: see ``simulate_batch``). **Returns** a ``Response``.
+    ``Response.status``, a ``RESULTS`` item (for batches: see ``simulate_batch``). **Returns** a ``Response``.
     **Raises** a runtime error naming the fix if the step budget is exhausted or the step
     collapses.
     """
@@ -194,20 +195,9 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
         progress_meter=diffrax.TextProgressMeter() if progress else diffrax.NoProgressMeter(),
     )
     ys = sol.ys
-    status = jnp.where(sol.result == diffrax.RESULTS.successful, 0,
-                       jnp.where(sol.result == diffrax.RESULTS.max_steps_reached, 1, 2))
+    status = from_diffrax(sol.result)
     if throw:
-        messages = {1: f"simulation hit max_steps={max_steps} before the end: pass a larger max_steps, a shorter "
-                       "duration, looser rtol/atol, or a softer contact_modulus",
-                    2: "simulation failed (step size collapsed or non-finite state): loosen rtol/atol, raise "
-                       "contact_smoothing or slip_rate_smoothing, or check the inputs"}
-        code = concrete(status)
-        if code is not None:  # eager call: raise here, no host callback in the compiled solve
-            if int(code) in messages:
-                raise SimulationError(messages[int(code)])
-        else:  # under jit/vmap/grad: a runtime check (equinox host callback)
-            for value, message in messages.items():
-                ys = error_if(ys, status == value, message)
+        ys = check(ys, status, SimulationError, f" (max_steps={max_steps})")
     ledger = {name: ys["ledger"][:, i] for i, name in enumerate(LEDGER[:4])}
     power = {name: ys["power"][:, i] for i, name in enumerate(LEDGER[:4])}
     return Response(ts, ys["x"].T, ys["v"].T, ys["a"].T, ys["f"], ledger, power, ys["stored"],
@@ -218,8 +208,8 @@ def simulate_batch(systems: ModalSystem, force, duration, sample_rate=16384.0, r
                    max_steps=None):
     """``simulate`` over a batch of systems (leading axis, see ``stack_systems``) with vmap.
 
-    A failing member never raises and never poisons the others: its ``status`` is 1
-    (max_steps) or 2 (other failure) and the rest keep their values. ``max_steps`` is
+    A failing member never raises and never poisons the others: its ``status`` is
+    ``RESULTS.max_steps_reached`` or ``RESULTS.failed`` and the rest keep their values. ``max_steps`` is
     shared; by default it is sized for the most demanding member.
     """
     duration = float(duration)

@@ -41,6 +41,7 @@ from pdjax.bed.material import STEEL, Material
 from pdjax.bed.packing import Hole, ParticleBed, check_bed_in_hole, particle_mass
 from pdjax.bed.pressure import GRAVITY
 from pdjax.bed.shear import shear_energy_per_cycle
+from pdjax.model.results import RESULTS, check, from_diffrax
 from pdjax.bed.closure import closure_defaults
 
 #: Accepted excitation: frequency (Hz) and peak wall acceleration Γ (in g, lower end open).
@@ -60,7 +61,7 @@ class SegmentResponse(eqx.Module):
     kinetic: Float[Array, " c"]
     potential: Float[Array, " c"]
     force_accel: Float[Array, " c"]
-    status: Array
+    status: RESULTS
 
     def ledger_residual(self):
         """(work − stored − dissipated)/max|work| at each period end."""
@@ -102,7 +103,7 @@ def _integrate(mass, gap, stiffness, damping, smoothing, amplitude, omega, gravi
         stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmax=0.02 * period),
         max_steps=max_steps, throw=False)
     ys = sol.ys
-    status = jnp.where(sol.result == diffrax.RESULTS.successful, 0, 1)
+    status = from_diffrax(sol.result)
     return SegmentResponse(ys[:, 0], ys[:, 1], ys[:, 2], ys[:, 3], ys[:, 4], ys[:, 5], status)
 
 
@@ -150,9 +151,7 @@ def segment_dissipation(bed: ParticleBed, frequency, gamma, hole_diameter=6e-3, 
         raise PdjaxInputError(f"average_cycles = {average_cycles} must be in [2, cycles = {cycles})")
     spheres, r, amplitude = segment_response(bed, frequency, gamma, hole_diameter, wall, count, hole_length,
                                              restitution, contact_modulus, cycles, **solver)
-    if int(r.status) != 0:
-        raise RuntimeError(f"segment simulation hit max_steps before {cycles} cycles: pass a larger max_steps "
-                           "or looser rtol/atol")
+    check(r, r.status, RuntimeError, f" (segment of {cycles} cycles)")
     per_m = count / hole_length
     per_cycle = jnp.diff(r.dissipated)[-average_cycles:] * per_m
     hole = Hole(hole_diameter, hole_length)

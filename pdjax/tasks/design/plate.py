@@ -16,8 +16,8 @@ feasible set, so every iterate satisfies every constraint:
   no longer a polynomial in s, but it is monotone (the beds grow nested as s grows), so s
   is found by bisection and differentiated implicitly.
 
-**Traceable plate system** (``PlateSpace.system``): the model of ``plate_system.plate_system``
-with every design quantity an array: the modes of the empty drilled plate
+**Traceable plate system** (``PlateSpace.system``): the one coupling
+(``pdjax.model.system.modal_system``) with every design quantity an array: the modes of the empty drilled plate
 (design-independent, computed once, ``PlateModes``), a fixed number of equivalent spheres
 per hole (each stands for 1/n of its hole's bed, so its mass and contact stiffness scale
 with the traced extent and Θ), the crossings' shared volumes from the traced extents and
@@ -38,27 +38,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from pdjax._validate import PdjaxInputError
-from pdjax.bed.impact import CONTACT_SMOOTHING
 from pdjax.bed.material import DIAMETER_RANGE, TUNGSTEN_CARBIDE
 from pdjax.bed.packing import PSI_SETTLED, Hole, ParticleBed, fill_height
-from pdjax.bed.pressure import GRAVITY
 from pdjax.model.linear import linear_frf
-from pdjax.model.plate_system import (
-    EXCITATION_XY,
-    MEASUREMENT_XY,
-    PLATE_STRUCTURAL_DAMPING,
-    POINT_2,
-    arrangement_holes,
-    mode_coefficients,
-    particle_terms,
-    plate_system,
-    resonances,
-)
-from pdjax.model.bands import mode_bands
 from pdjax.bed.closure import closure_defaults
-from pdjax.model.system import SLIP_RATE_SMOOTHING, ModalSystem
-from pdjax.paper.specimens import paper_plate
-from pdjax.structures.plate import RIGID_BODY_MODES, evaluate
+from pdjax.model.bands import mode_bands, resonances
+from pdjax.model.system import ModalSystem, modal_system
+from pdjax.paper.specimens import PLATE_SETUP, POINT_2, arrangement_system, paper_plate
+from pdjax.paper.specimens import arrangement as paper_arrangement
+from pdjax.structures.base import Modes
+from pdjax.structures.plate import RIGID_BODY_MODES, mode_coefficients
 from pdjax.tasks.calibration import SETTINGS
 from pdjax.tasks.design.space import EPS, AbstractDesignSpace, AbstractPhysical, as_material, budget_scale, fits
 
@@ -74,23 +63,20 @@ PAPER_DIAMETER, PAPER_PACKING = 0.5e-3, 1.0
 
 
 class PlateModes:
-    """The empty drilled plate's modes, computed once (concrete NumPy arrays): ``plate``,
-    ``coefficients`` (N², 3 + modes), ``omega`` rad/s, ``phi_force`` and ``phi_measure``
-    (modes, points), ``zeta`` (structural, rigid modes 0)."""
+    """The empty drilled plate's modes, computed once: ``plate``, ``modes`` (``Modes``: rigid
+    and ``num_modes`` elastic, Ritz coefficients (N², 3 + modes)), ``omega`` rad/s (NumPy),
+    ``zeta`` the structural damping of the elastic modes."""
 
-    def __init__(self, plate, num_modes, excitation_xy=EXCITATION_XY, measurement_xy=MEASUREMENT_XY):
+    def __init__(self, plate, num_modes):
         f, c = mode_coefficients(plate, num_modes + 1)
         f, c = np.asarray(f), np.asarray(c)
         if f[-1] - f[-2] < 1e-6 * f[-1]:
             raise PdjaxInputError(f"num_modes = {num_modes} keeps one mode of a repeated pair ({f[-2]:.1f} Hz): "
                                   f"use {num_modes - 1} or {num_modes + 1}")
         self.plate = plate
-        self.coefficients = c[:, :-1]
         self.omega = 2.0 * math.pi * f[:-1]
-        points = np.asarray(measurement_xy, dtype=float)
-        self.phi_force = np.asarray(evaluate(plate, self.coefficients, *excitation_xy)[0])
-        self.phi_measure = np.asarray(evaluate(plate, self.coefficients, points[:, 0], points[:, 1])[0])
-        self.zeta = np.concatenate([np.zeros(RIGID_BODY_MODES), np.full(num_modes, PLATE_STRUCTURAL_DAMPING)])
+        self.modes = Modes(jnp.asarray(self.omega), jnp.asarray(c[:, :-1]), jnp.asarray(2.0 * math.pi * f[-1]))
+        self.zeta = np.asarray(plate.structural_damping(num_modes))
 
 
 class PlateDesign(eqx.Module):
@@ -206,7 +192,7 @@ class PlateSpace(AbstractDesignSpace):
     def hole_volumes(self, packing, start, end, order=16):
         """Particle volume of each hole's bed (m³, x-holes first) with exact extents: Θ π R² ℓ
         less half of every crossing's shared volume. The same quantity as
-        ``plate_system.bed_volumes`` (tested equal), vectorised over the 4 × 4 crossings, and
+        ``Plate.bed_volumes`` (tested equal), vectorised over the 4 × 4 crossings, and
         allowing empty holes (extent 0)."""
         n = self.holes_per_direction
         radius = self.radius
@@ -261,38 +247,31 @@ class PlateSpace(AbstractDesignSpace):
         return PlatePhysical(diameter, theta, start, end, scale)
 
     def floored_holes(self, physical: PlatePhysical):
-        """One ``Hole`` with (8,) leaves on the floored extents, for the sphere and shear terms
+        """The holes (x-holes first) on the floored extents, for the sphere and shear terms
         (module docs)."""
         ell = jnp.sqrt((physical.fill_end - physical.fill_start) ** 2 + EXTENT_FLOOR**2)
-        n = self.holes
-        return Hole(jnp.full(n, self.hole_diameter), jnp.full(n, self.length + EXTENT_FLOOR), physical.fill_start,
-                    physical.fill_start + ell, jnp.zeros(n), jnp.asarray(self.laterals))
+        return tuple(Hole(self.hole_diameter, self.length + EXTENT_FLOOR, physical.fill_start[i],
+                          physical.fill_start[i] + ell[i], 0.0, lateral) for i, lateral in enumerate(self.laterals))
 
     def system(self, physical: PlatePhysical, material) -> ModalSystem:
         """The calibrated plate ``ModalSystem`` of a physical design (traceable in every leaf):
-        ``plate_system.particle_terms`` on the precomputed modes, the spheres and shear nodes
-        on the floored extents (module docs)."""
+        ``modal_system`` on the precomputed modes, one bed per hole, the spheres and shear
+        nodes on the floored extents (module docs)."""
         m = self.modes
         holes = self.floored_holes(physical)
-        bed = ParticleBed(material, physical.diameter, jnp.max(physical.packing))  # Θ per hole: particle_terms
-        volumes = self.hole_volumes(physical.packing, holes.fill_start, holes.fill_end)
-        along = (True,) * self.holes_per_direction + (False,) * self.holes_per_direction
+        n = self.holes_per_direction
+        plate = eqx.tree_at(lambda p: (p.holes_x, p.holes_y), m.plate, (holes[:n], holes[n:]))
+        beds = tuple(ParticleBed(material, physical.diameter, physical.packing[i]) for i in range(self.holes))
         restitution, contact_modulus, pressure_scale = (jnp.asarray(v) for v in self.closure)
-        parts = particle_terms(m.plate, jnp.asarray(m.coefficients), bed, physical.packing, holes, along, volumes,
-                               self.spheres_per_hole, restitution, contact_modulus, pressure_scale,
-                               self.shear_nodes, jnp.asarray(CONTACT_SMOOTHING), jnp.asarray(GRAVITY))
-        return ModalSystem(jnp.asarray(m.omega), jnp.asarray(m.zeta), jnp.asarray(m.phi_force),
-                           jnp.asarray(m.phi_measure), **parts, slip_rate_smoothing=jnp.asarray(SLIP_RATE_SMOOTHING),
-                           contact_smoothing=jnp.asarray(CONTACT_SMOOTHING), gravity=jnp.asarray(GRAVITY),
-                           rigid_modes=RIGID_BODY_MODES)
+        return modal_system(plate, beds, self.num_modes, m.zeta, PLATE_SETUP, self.spheres_per_hole, restitution,
+                            contact_modulus, pressure_scale, self.shear_nodes, modes=m.modes)
 
     def constraints(self, physical: PlatePhysical, material):
         """Every constraint with its margin: the shared rows, holes named x0…x3, y0…y3."""
         return self.shared_constraints(physical, self.particle_mass(physical, material))
 
     def report_damping(self, physical: PlatePhysical, material, accelerance=None):
-        """f and ζ of the first eight modes for reports, with ``plate_system.plate_damping``'s
-        rule (concrete, no gradient): bands placed on the design's own coupled resonances
+        """f and ζ of the first eight modes for reports, with the plate protocol's band rule (concrete, no gradient): bands placed on the design's own coupled resonances
         (``resonances``, pairs within 1 % merged), the fit at the measurement point on the
         space's lines; NaN where a mode has no resolved peak of its own (modes 6–8 merge
         into the spheres' hump). ``accelerance`` (points, lines) reuses a computed FRF.
@@ -307,20 +286,12 @@ class PlateSpace(AbstractDesignSpace):
 
     def paper_physical(self, arrangement, diameter=PAPER_DIAMETER, packing=PAPER_PACKING):
         """The paper's ``arrangement`` ("full": arrangement 1, 671 g measured; "partial":
-        arrangement 2, 402 g, ``plate_system.arrangement_holes``) as a ``PlatePhysical``
+        arrangement 2, 402 g, ``paper.arrangement``) as a ``PlatePhysical``
         (unfilled holes: extent 0 at their start)."""
-        plate = self.modes.plate
-        filled = dict()
-        fx, fy = arrangement_holes(plate, arrangement)
-        for h in fx:
-            filled["x", float(h.lateral)] = h
-        for h in fy:
-            filled["y", float(h.lateral)] = h
-        start, end = [], []
-        for i, lateral in enumerate(self.laterals):
-            h = filled.get(("x" if i < self.holes_per_direction else "y", lateral))
-            start.append(0.0 if h is None else float(h.fill_start))
-            end.append(0.0 if h is None else float(h.fill_end))
+        plate, filled, _ = paper_arrangement(self.modes.plate, arrangement)
+        holes = plate.holes()
+        start = [float(h.fill_start) if f else 0.0 for h, f in zip(holes, filled)]
+        end = [float(h.fill_end) if f else 0.0 for h, f in zip(holes, filled)]
         n = self.holes
         return PlatePhysical(jnp.asarray(diameter), jnp.full(n, packing), jnp.asarray(start), jnp.asarray(end),
                              jnp.asarray(1.0))
@@ -345,7 +316,7 @@ def plate_space(basis_size=12, num_modes=12, spheres_per_hole=5, shear_nodes=24,
     ``mass_budget`` kg (default: the paper's partial arrangement 2, 401.6 g);
     ``spheres_per_hole`` equivalent spheres in every hole, whatever its fill. The search bands
     are placed on the coupled resonances of the full arrangement (WC 0.5 mm, Θ = 1,
-    ``plate_system.resonances``, pairs within 1 % merged): fixed, so the route stays
+    ``model.bands.resonances``, pairs within 1 % merged): fixed, so the route stays
     traceable; every design with at most that arrangement's mass has its resonances between
     the empty plate's and the full arrangement's, well inside these bands for modes 1–5.
     Raises ``PdjaxInputError`` naming the parameter when the design box is empty.
@@ -373,8 +344,8 @@ def plate_space(basis_size=12, num_modes=12, spheres_per_hole=5, shear_nodes=24,
     if not 1 <= int(spheres_per_hole) <= 50:
         raise PdjaxInputError(f"spheres_per_hole = {spheres_per_hole} is outside the allowed range [1, 50]")
     closure = tuple(float(v) for v in closure_defaults(None, None, None))
-    full = plate_system(plate, ParticleBed(TUNGSTEN_CARBIDE, PAPER_DIAMETER, PAPER_PACKING), "full",
-                        num_modes=num_modes, spheres_per_hole=spheres_per_hole, shear_nodes=shear_nodes)
+    full = arrangement_system(plate, ParticleBed(TUNGSTEN_CARBIDE, PAPER_DIAMETER, PAPER_PACKING), "full",
+                              num_modes=num_modes, spheres_per_hole=spheres_per_hole, shear_nodes=shear_nodes)
     bands = mode_bands(resonances(full, REPORTED_MODES), 0.01)
     modes = PlateModes(plate, num_modes)
     empty_hz = modes.omega[RIGID_BODY_MODES:RIGID_BODY_MODES + REPORTED_MODES] / (2.0 * math.pi)

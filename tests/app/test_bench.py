@@ -10,13 +10,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import helpers
 
 from pdjax.app import cache
 from pdjax._validate import check_range, traced_checks
 from pdjax.app.bench import PORTS
 from pdjax.app.cli import main
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = str(helpers.ROOT)
 SECTIONS = {"single": {"compile_s", "run_s"}, "sweep": {"configurations", "predictions", "compile_s", "run_s"},
             "gradient": {"forward_s", "gradient_s", "ratio", "lu_route"}, "memory": {"plain", "checkpoint"},
             "numpy": {*PORTS, "best_straightforward"},

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import central_difference
+from helpers import central_difference
 
 import pdjax  # noqa: F401  (float64)
 from pdjax._validate import PdjaxInputError

@@ -14,7 +14,7 @@ e^{±σ} (σ fitted, or fixed by ``--sigma``); ``--shear coulomb`` drops λ (the
 shear); ``--loss absolute`` fits the metric itself (mean |log10 error|) and ``--loss minimax``
 the larger of the two sizes' metrics over the paper's (session 6, MODEL.md §13):
 
-    EQX_ON_ERROR=nan python optimise/explore_stick_shear.py [--keys all|0.5] [--scaling size|constant]
+    EQX_ON_ERROR=nan python validation/explore_stick_shear.py [--keys all|0.5] [--scaling size|constant]
                                                              [--without D_MM,THETA] [--spread M [--sigma S]]
                                                              [--shear stick|coulomb]
                                                              [--loss squared|absolute|minimax]

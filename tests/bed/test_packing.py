@@ -8,8 +8,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import HOLE_RADIUS as R
-from conftest import central_difference
+from helpers import HOLE_RADIUS as R
+from helpers import central_difference
 from scipy.integrate import quad
 from scipy.optimize import brentq
 

@@ -8,14 +8,16 @@ import subprocess
 
 import numpy as np
 import pytest
+from helpers import ROOT
 
+from pdjax.model.results import RESULTS
 from pdjax.app.cli import main
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 from pdjax.tasks.segment import segment_dissipation, segment_response
 
-DATA = os.path.join(os.path.dirname(__file__), "..", "pdjax", "data", "dem_segment.json")
-DEM_DIR = os.path.join(os.path.dirname(__file__), "..", "validation", "dem")
+DATA = str(ROOT / "pdjax" / "data" / "dem_segment.json")
+DEM_DIR = str(ROOT / "validation" / "dem")
 #: Factor within which the reduced model is claimed to match the DEM (issue 10).
 BAND = 1.5
 
@@ -26,7 +28,7 @@ def bed(packing, diameter=0.5e-3):
 
 def test_ledger_closes_with_bouncing():
     _, r, _ = segment_response(bed(0.9), 1792.0, 10.0)
-    assert int(r.status) == 0
+    assert bool(r.status == RESULTS.successful)
     assert float(r.dissipated[-1]) > 0.5 * float(r.work[-1]) > 0  # it bounces and dissipates
     assert float(np.max(np.abs(r.ledger_residual()))) < 1e-6
 

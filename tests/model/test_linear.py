@@ -20,11 +20,6 @@ from pdjax.bed.packing import ParticleBed
 from pdjax.model.system import modal_system
 
 
-@pytest.fixture(scope="module")
-def beam():
-    return paper_beam()
-
-
 def _small_bed_system(beam, diameter=0.5e-3):
     """Four modes, two spheres per hole, eight shear nodes: a bed small enough to compile fast."""
     return modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, 0.9), num_modes=4, spheres_per_hole=2,

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import HOLE_RADIUS as R
+from helpers import HOLE_RADIUS as R
 
 from pdjax._validate import PdjaxInputError
 from pdjax.bed.impact import CONTACT_SMOOTHING as W

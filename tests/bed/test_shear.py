@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import BEAM_LENGTH as L
-from conftest import HOLE_DIAMETER, central_difference
-from conftest import HOLE_RADIUS as R
+from helpers import BEAM_LENGTH as L
+from helpers import HOLE_DIAMETER, central_difference
+from helpers import HOLE_RADIUS as R
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

@@ -123,11 +123,6 @@ SMALL = dict(num_modes=2, spheres_per_hole=1, shear_nodes=4, setup=TestSetup(jnp
 
 
 @pytest.fixture(scope="module")
-def beam():
-    return paper_beam()
-
-
-@pytest.fixture(scope="module")
 def run():
     """``simulate`` compiled once per system shape; ``rtol`` is traced, not static."""
     jitted = eqx.filter_jit(lambda sys, force, rtol: simulate(sys, force, DURATION, FS, rtol=rtol,

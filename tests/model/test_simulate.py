@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import pdjax  # noqa: F401  (float64)
-from pdjax.paper.specimens import paper_beam
+from pdjax.model.results import RESULTS
 from pdjax.model.excitation import BandLimitedRandom, Harmonic, Impulse
 from pdjax.model.frf import half_power, modal_frf, ring_down, welch_h1
 from pdjax.bed.material import TUNGSTEN_CARBIDE
@@ -20,11 +20,6 @@ from pdjax.model.system import modal_system
 
 FS = 16384.0
 ZETA = np.array([0.02, 0.015, 0.01, 0.01, 0.01])
-
-
-@pytest.fixture(scope="module")
-def beam():
-    return paper_beam()
 
 
 @pytest.fixture(scope="module")
@@ -200,7 +195,8 @@ def test_batch_flags_a_failing_member_and_keeps_the_others(beam):
     assert steps[0] < steps[1], steps  # the stiffer contact needs more steps: give it too few
     budget = (steps[0] + steps[1]) // 2
     batch = simulate_batch(stack_systems(systems), force, 0.005, FS, max_steps=budget)
-    assert np.asarray(batch.status).tolist() == [0, 1]
+    assert np.asarray(batch.status == RESULTS.successful).tolist() == [True, False]
+    assert np.asarray(batch.status == RESULTS.max_steps_reached).tolist() == [False, True]
     # Same values up to the solve's tolerance (vmapped steps are not bit-identical).
     scale = float(np.max(np.abs(single[0].acceleration)))
     np.testing.assert_allclose(np.asarray(batch.acceleration[0]), np.asarray(single[0].acceleration), rtol=0,

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import central_difference
+from helpers import central_difference
 
 from pdjax._validate import PdjaxInputError
 from pdjax.bed.material import (

@@ -10,10 +10,11 @@ import textwrap
 
 import numpy as np
 import pytest
+import helpers
 
 from pdjax.tasks import calibration, scale
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = str(helpers.ROOT)
 #: Reduced grid (mode 1 only, ~630 lines) keeps these tests to seconds.
 TOP_HZ = 800.0
 DIAMETERS = [1e-4, 3e-4, 5e-4]
