@@ -35,10 +35,10 @@ from scipy.integrate import solve_ivp
 
 import pdjax  # noqa: F401  (switches JAX to float64 before any array is made)
 from pdjax import TUNGSTEN_CARBIDE, ParticleBed
-from pdjax.paper.specimens import paper_beam
 from pdjax.model.excitation import BandLimitedRandom, Harmonic
 from pdjax.model.simulate import LEDGER, default_max_steps, initial_state, simulate
 from pdjax.model.system import modal_system
+from pdjax.paper.specimens import paper_beam
 
 NUM_MODES = 6
 RTOL, ATOL = 1e-6, 1e-15

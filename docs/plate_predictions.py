@@ -13,14 +13,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from pdjax import io
-from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
-from pdjax.paper.specimens import paper_plate
 from pdjax.model.bands import search_bands
+from pdjax.model.linear import linear_frf
 from pdjax.model.response import damping
 from pdjax.paper import POINT_2, POINT_4
 from pdjax.paper import arrangement_system as plate_system
+from pdjax.paper.specimens import paper_plate
 
 plate = paper_plate(basis_size=12)
 bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)

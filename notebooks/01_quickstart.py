@@ -15,14 +15,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import pdjax  # noqa: F401  (switches JAX to float64)
-from pdjax.tasks import calibration
 from pdjax import io
-from pdjax.paper.specimens import paper_beam
-from pdjax.model.response import frf_damping
-from pdjax.model.response import linear_damping
-from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed, particle_mass
+from pdjax.model.linear import linear_frf
+from pdjax.model.response import frf_damping, linear_damping
+from pdjax.paper.specimens import paper_beam
+from pdjax.tasks import calibration
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")

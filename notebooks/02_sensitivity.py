@@ -18,14 +18,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import pdjax  # noqa: F401
-from pdjax.tasks import calibration
 from pdjax import io
-from pdjax.structures.beam import Beam, Section
-from pdjax.paper.specimens import paper_beam
-from pdjax.model.bands import mode_bands
-from pdjax.model.response import linear_damping
 from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE
 from pdjax.bed.packing import Hole, ParticleBed
+from pdjax.model.bands import mode_bands
+from pdjax.model.response import linear_damping
+from pdjax.paper.specimens import paper_beam
+from pdjax.structures.beam import Beam, Section
+from pdjax.tasks import calibration
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")
@@ -58,7 +58,8 @@ def zeta(x):
     beam = Beam(0.5, Section(0.05, 0.015, holes), STEEL, scale)
     bed = ParticleBed(TUNGSTEN_CARBIDE, p["diameter"], p["packing"], filling_ratio=p["psi"], friction=p["mu"],
                       wall_friction=p["mu_w"], pressure_coefficient=p["K_a"])
-    sys = calibration.system(calibration.Closure(closure.contact_modulus, p["restitution"], closure.pressure_scale), beam, bed)
+    varied = calibration.Closure(closure.contact_modulus, p["restitution"], closure.pressure_scale)
+    sys = calibration.system(varied, beam, bed)
     return linear_damping(sys, modes=MODES, resolution_hz=RESOLUTION, bands=bands, iterations=4,
                           force_rms=p["force_rms"])[1]
 

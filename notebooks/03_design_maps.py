@@ -20,12 +20,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import pdjax  # noqa: F401
-from pdjax.tasks import calibration
 from pdjax import io, paper
-from pdjax.paper.specimens import paper_beam
-from pdjax.model.response import linear_damping
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
+from pdjax.model.response import linear_damping
+from pdjax.paper.specimens import paper_beam
+from pdjax.tasks import calibration
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")

@@ -20,11 +20,11 @@ import pdjax  # noqa: F401
 from pdjax import io
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
-from pdjax.paper.specimens import paper_plate
 from pdjax.model.bands import search_bands
 from pdjax.model.response import damping
 from pdjax.paper import POINT_2
 from pdjax.paper import arrangement_system as plate_system
+from pdjax.paper.specimens import paper_plate
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")

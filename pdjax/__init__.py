@@ -27,7 +27,6 @@ from pdjax.bed.material import (  # noqa: E402
     internal_friction,
 )
 from pdjax.bed.packing import Hole, ParticleBed  # noqa: E402
-
 from pdjax.io import version as _version  # noqa: E402
 
 __version__ = _version()  # pyproject.toml's, read from the installed distribution

@@ -193,7 +193,7 @@ def _solver(system, dynamic, operands, w):
     factor, kappa = spectral_factor(rigid_split(mass, null), stiffness, damping)
 
     def fallback(b):
-        a, _ = jax.lax.optimization_barrier((_matrices(dynamic, operands, w, f.shape[0]), kappa))
+        a, _ = jax.lax.optimization_barrier((product_matrices(dynamic, operands, w, f.shape[0]), kappa))
         return solve(a, jnp.broadcast_to(b, a.shape[:2]))
 
     return lambda b: jax.lax.cond(kappa < SPECTRAL_CONDITION_LIMIT, spectral_apply, lambda _, __, b: fallback(b),
@@ -201,7 +201,7 @@ def _solver(system, dynamic, operands, w):
 
 
 @functools.partial(jax.jit, static_argnums=(0, 3))
-def _matrices(dynamic, operands, w, n):
+def product_matrices(dynamic, operands, w, n):
     """The matrices (lines, n, n) of the product ``dynamic``, column by column."""
     unit = jnp.broadcast_to(jnp.eye(n, dtype=complex)[:, None], (n, w.shape[0], n))
     return jax.vmap(lambda e: dynamic(operands, w, e), out_axes=-1)(unit)

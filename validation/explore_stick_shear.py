@@ -30,12 +30,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from pdjax.tasks import calibration
 from pdjax import paper
-from pdjax.paper.specimens import paper_beam
-from pdjax.model.response import linear_damping
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed, layer_spacing
+from pdjax.model.response import linear_damping
+from pdjax.paper.specimens import paper_beam
+from pdjax.tasks import calibration
 
 jax.config.update("jax_enable_x64", True)
 SETTINGS = calibration.SETTINGS

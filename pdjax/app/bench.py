@@ -38,10 +38,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax.tasks import calibration, scale
 from pdjax import io
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
+from pdjax.tasks import calibration, scale
 
 SCHEMA = "pdjax-bench/1"
 #: One design for the single-prediction and gradient figures: 0.5 mm, Θ = 0.9.
@@ -325,7 +325,8 @@ def bench_numpy(closure, problem, sweep, single, quick):
     keys = scale.TABLE4_KEYS[-1:] if quick else scale.TABLE4_KEYS[::4]  # 3 designs in full mode
     ours = {k: np.asarray(sweep["zeta"])[scale.TABLE4_KEYS.index(k)] for k in keys}
     out = {"designs": [list(k) for k in keys]}
-    arrays = {k: numpy_system(calibration.system(closure, problem.beam, ParticleBed(TUNGSTEN_CARBIDE, k[0] * 1e-3, k[1])))
+    arrays = {k: numpy_system(calibration.system(closure, problem.beam,
+                                                 ParticleBed(TUNGSTEN_CARBIDE, k[0] * 1e-3, k[1])))
               for k in keys}
     for label in PORTS:
         start = time.perf_counter()
@@ -368,11 +369,12 @@ def bench_time_domain(closure, quick):
     if bs is None:
         return {"skipped": "benchmarks/bench_simulate.py not found (installed without the source tree)",
                 "load_average": load_average()}
-    from pdjax.paper.specimens import paper_beam
     from pdjax.model.excitation import BandLimitedRandom
+    from pdjax.paper.specimens import paper_beam
 
     duration, ref_duration = (0.02, 0.005) if quick else (0.2, 0.02)
-    system = calibration.system(closure, paper_beam(), ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=bs.NUM_MODES)
+    system = calibration.system(closure, paper_beam(), ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0),
+                                num_modes=bs.NUM_MODES)
     force = BandLimitedRandom(10.0, 6400.0, duration=1.0, seed=0)
     _, long = bs.run_pdjax(system, force, duration)
     short, short_t = bs.run_pdjax(system, force, ref_duration)

@@ -1,21 +1,21 @@
 """The ``pdjax`` command line. Errors print one line and exit with status 2."""
 
 import argparse
-import math
 import json
+import math
 import sys
 
 
 def _audit(args):
     import numpy as np
 
-    from pdjax.tasks import calibration
     from pdjax import paper
-    from pdjax.tasks.audit import audit
-    from pdjax.paper.specimens import paper_beam
     from pdjax.bed.material import TUNGSTEN_CARBIDE
     from pdjax.bed.packing import ParticleBed
     from pdjax.bed.pressure import GRAVITY
+    from pdjax.paper.specimens import paper_beam
+    from pdjax.tasks import calibration
+    from pdjax.tasks.audit import audit
 
     beam = paper_beam()
     rows = []
@@ -170,9 +170,9 @@ def _simulate(args):
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from pdjax.model import excitation
     from pdjax import io
     from pdjax._validate import check_range
+    from pdjax.model import excitation
     from pdjax.model.frf import welch_h1
     from pdjax.model.simulate import default_max_steps, simulate
 
@@ -602,8 +602,8 @@ def main(argv=None):
         return 0
     import contextlib
 
-    from pdjax.app import cache
     from pdjax._validate import traced_checks_as
+    from pdjax.app import cache
 
     try:
         # with the cache on, no host callbacks (cannot be cached): for this command only

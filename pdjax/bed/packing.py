@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from pdjax._smooth import safe_sqrt, smoothstep
-from pdjax._validate import concrete, check_range, error_if, warn_if
+from pdjax._validate import check_range, concrete, error_if, warn_if
 from pdjax.bed.material import DIAMETER_RANGE, PRESSURE_COEFFICIENT, WALL_FRICTION, Material, internal_friction
 
 #: Filling ratios of the two regular layer packings (Fig. 4) and after settling (Section 3.3).

@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 
 from pdjax import _linalg
-from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
 from pdjax.bed.impact import resting_contact
+from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
 from pdjax.model.system import ModalSystem
 
 
@@ -61,10 +61,10 @@ def _modal_sum(shapes, weights):
     return (jnp.real(weights) @ outer + 1j * (jnp.imag(weights) @ outer)).reshape(-1, n, n)
 
 
-def _apparent(sys: ModalSystem, w):
+def apparent_masses(sys: ModalSystem, w):
     """The spheres' apparent masses times −ω², −ω² m g/(k − ω²m + iωc) with g = k + iωc,
     as real and imaginary parts (lines, spheres): their resting contacts condensed out
-    (``_response``). Real arithmetic: cheaper than complex division, and so its derivative."""
+    (``modal_response``). Real arithmetic: cheaper than complex division, and so its derivative."""
     _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
     m, wc = sys.sphere_mass[None], w[:, None] * c[None]
     dr = k[None] - w[:, None] ** 2 * m  # d = dr + i wc
@@ -74,14 +74,14 @@ def _apparent(sys: ModalSystem, w):
 
 def condensed(sys: ModalSystem, w):
     """The shear-free, structural-damping-free dynamic stiffness over the modes at the lines
-    ``w`` (rad/s), with the spheres condensed out, (lines, modes, modes). See ``_response``."""
+    ``w`` (rad/s), with the spheres condensed out, (lines, modes, modes). See ``modal_response``."""
     n = sys.num_modes
-    real, imag = _apparent(sys, w)
+    real, imag = apparent_masses(sys, w)
     return _modal_sum(sys.phi_spheres, real + 1j * imag) + (jnp.diag(sys.omega**2)[None]
                                                              - w[:, None, None] ** 2 * jnp.eye(n)[None])
 
 
-def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spectral=False):
+def modal_response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spectral=False):
     """Lines ω (rad/s), modal displacement per unit force x_q (lines, modes), the shear's
     converged equivalent damping (modes × modes; with sticking layers the nodes' impedance
     of ``_stick_response`` instead) and the force PSD (N²/Hz).
@@ -109,13 +109,13 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spectral=
 
     spectral = spectral and _linalg.spectral_ready()
     if spectral:  # the spheres' part of the lines' matrices, differentiated once, not in every pass
-        apparent = _apparent(sys, w)
+        apparent = apparent_masses(sys, w)
     else:  # the lines' matrices without the pass's damping
         base = condensed(sys, w)
 
     def solve(shear):
         if spectral:  # one eigen-expansion of the uncondensed system per pass
-            return _linalg.dynamic_solve(_uncondensed, _dynamic, (sys, apparent, shear), w)
+            return _linalg.dynamic_solve(_uncondensed, condensed_product, (sys, apparent, shear), w)
         # pdjax._linalg: LAPACK-free when several devices could wedge its thread pool
         return _linalg.solve(base + 1j * w[:, None, None] * (structural + shear)[None], force)
 
@@ -132,7 +132,7 @@ def _response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spectral=
 
 @jax.jit
 def _uncondensed(operands):
-    """(M, K, C, rigid motions, modal force) of ``_response``'s spectral pass with the shear's
+    """(M, K, C, rigid motions, modal force) of ``modal_response``'s spectral pass with the shear's
     equivalent damping ``shear`` (modes × modes) in C; the force acts on the modes only."""
     sys, _, shear = operands
     mass, stiffness, damping = matrices(sys)
@@ -141,11 +141,11 @@ def _uncondensed(operands):
 
 
 @jax.jit
-def _dynamic(operands, w, y):
+def condensed_product(operands, w, y):
     """The product of ``_uncondensed``'s condensed dynamic stiffness at ``w`` with ``y``
     (lines, modes), line by line, without forming the matrices; real arithmetic (it is
     differentiated in every pass, ``_linalg.dynamic_solve``)."""
-    sys, (ar, ai), shear = operands  # ar + i ai = _apparent(sys, w)
+    sys, (ar, ai), shear = operands  # ar + i ai = apparent_masses(sys, w)
     phi, damping = sys.phi_spheres, jnp.diag(2.0 * sys.zeta * sys.omega) + shear
     yr, yi = jnp.real(y), jnp.imag(y)
     pr, pi = yr @ phi, yi @ phi
@@ -159,7 +159,7 @@ def _stick_response(sys, w, base, force, weight, iterations):
     layers stick below δ_y (``sys.stick_length``; docs/MODEL.md §13).
 
     Each node is the Jenkins element of ``shear.stick_rate``: the spring k = T/δ_y in series
-    with the Coulomb slider, which is linearised as in ``_response`` but on the slider's own
+    with the Coulomb slider, which is linearised as in ``modal_response`` but on the slider's own
     RMS rate, σ² = ``weight`` Σ_l |k/(k + iω_l c)|² |δ̇_l|² (``weight`` = S_F Δf). So the
     node is a Maxwell element Z(ω) = iωck/(k + iωc), c = T√(2/π)/σ, line by line; δ_y → 0
     gives back the Coulomb linearisation.
@@ -197,9 +197,9 @@ def linear_frf(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_B
     **Arguments:** ``freqs`` evenly spaced lines (Hz) covering the band where the response
     lives (they are also the quadrature of the slip-rate variance); ``force_rms`` N over
     0–``band_hz`` Hz (white); ``iterations`` of the shear linearisation's fixed point;
-    ``spectral`` (static) solves the lines by eigen-expansion (``_response``).
+    ``spectral`` (static) solves the lines by eigen-expansion (``modal_response``).
     """
-    w, xq, *_ = _response(sys, freqs, force_rms, band_hz, iterations, spectral)
+    w, xq, *_ = modal_response(sys, freqs, force_rms, band_hz, iterations, spectral)
     return _accelerance(sys, w, xq)
 
 
@@ -212,7 +212,7 @@ def linear_dissipation(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_h
 
 def linear_response(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
     """``(linear_frf(...), linear_dissipation(...))`` from one solve of the lines."""
-    w, xq, shear, psd = _response(sys, freqs, force_rms, band_hz, iterations)
+    w, xq, shear, psd = modal_response(sys, freqs, force_rms, band_hz, iterations)
     x = jnp.concatenate([xq, _sphere_displacement(sys, w, xq)], axis=1)
     damping = matrices(sys)[2]
     df = freqs[1] - freqs[0]

@@ -33,6 +33,7 @@ from pdjax.bed.shear import shear_traction, stick_dissipation, stick_rate
 from pdjax.model.results import RESULTS, check, from_diffrax
 from pdjax.model.system import ModalSystem
 
+
 def _sphere_forces(sys: ModalSystem, u, v):
     """Wall forces on the spheres at the bottom and top contacts, and their elastic parts, N."""
     damping = sys.sphere_alpha * jnp.sqrt(sys.sphere_mass * sys.sphere_stiffness)

@@ -7,8 +7,6 @@ evidence.
 
 from pdjax.paper.specimens import (
     ARRANGEMENTS,
-    PROTOCOLS,
-    SPECIMENS,
     BEAM_SETUP,
     EMPTY_BEAM_DAMPING,
     PARTIAL_FRACTION,
@@ -16,17 +14,19 @@ from pdjax.paper.specimens import (
     PLATE_SETUP,
     POINT_2,
     POINT_4,
+    PROTOCOLS,
     SOLID_BEAM_FREQUENCIES_HZ,
+    SPECIMENS,
     arrangement,
     arrangement_system,
-    specimen,
-    specimen_system,
     paper_beam,
     paper_plate,
+    specimen,
+    specimen_system,
 )
 from pdjax.paper.tables import DIAMETERS_MM, KEYS, PACKINGS, load, log_error, score, table4
 
 __all__ = ["ARRANGEMENTS", "BEAM_SETUP", "DIAMETERS_MM", "EMPTY_BEAM_DAMPING", "KEYS", "PACKINGS",
-           "PARTIAL_FRACTION", "PROTOCOLS", "SPECIMENS", "specimen", "specimen_system", "PARTIAL_FRACTION_PRINTED", "PLATE_SETUP", "POINT_2", "POINT_4",
-           "SOLID_BEAM_FREQUENCIES_HZ", "arrangement", "arrangement_system", "load", "log_error", "paper_beam",
-           "paper_plate", "score", "table4"]
+           "PARTIAL_FRACTION", "PARTIAL_FRACTION_PRINTED", "PLATE_SETUP", "POINT_2", "POINT_4", "PROTOCOLS",
+           "SOLID_BEAM_FREQUENCIES_HZ", "SPECIMENS", "arrangement", "arrangement_system", "load", "log_error",
+           "paper_beam", "paper_plate", "score", "specimen", "specimen_system", "table4"]

@@ -11,7 +11,6 @@ from importlib import resources
 
 from pdjax._validate import PdjaxInputError
 
-
 #: The Table-4 grid: particle diameters (mm) and packing ratios tested, and their nine pairs.
 DIAMETERS_MM = (0.1, 0.3, 0.5)
 PACKINGS = (0.5, 0.9, 1.0)

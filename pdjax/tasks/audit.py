@@ -17,11 +17,11 @@ import math
 
 import jax.numpy as jnp
 
-from pdjax.structures.beam import Beam, free_free_shapes
 from pdjax.bed.impact import damping_coefficient, equivalent_spheres, resting_contact
 from pdjax.bed.packing import ParticleBed, particle_mass
 from pdjax.bed.pressure import GRAVITY
 from pdjax.bed.shear import loss_factor, shear_energy_per_cycle
+from pdjax.structures.beam import Beam, free_free_shapes
 
 
 def modal_amplitude(frequency_hz, shape_at_force, zeta, force_rms=10.0, band_hz=6400.0):

@@ -29,17 +29,17 @@ import optax
 
 from pdjax import paper
 from pdjax._validate import PdjaxInputError
-from pdjax.bed.closure import NAMES, UNITS, Closure, load, record
-from pdjax.structures.base import AbstractStructure
-from pdjax.structures.beam import Beam
-from pdjax.paper.specimens import paper_beam
-from pdjax.model.bands import mode_bands
-from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
+from pdjax.bed.closure import NAMES, UNITS, Closure, load, record  # noqa: F401 (load, record: re-exported)
 from pdjax.bed.impact import restitution_table
-from pdjax.model.response import linear_damping
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
+from pdjax.model.bands import mode_bands
+from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
+from pdjax.model.response import linear_damping
 from pdjax.model.system import modal_system
+from pdjax.paper.specimens import paper_beam
+from pdjax.structures.base import AbstractStructure
+from pdjax.structures.beam import Beam
 
 #: The model settings every calibrated prediction uses (docs/MODEL.md §13).
 SETTINGS = {
@@ -264,7 +264,7 @@ def to_json(fit: Fit, loo=None, seconds=None):
     c = fit.closure
     zeta = np.asarray(predict(c, fit.keys))
     preds = {k: [float(z) for z in zeta[i]] for i, k in enumerate(fit.keys)}
-    record = {
+    rec = {
         "source": "pdjax.tasks.calibration.calibrate on the visible rows of Table 4 (0.3 mm rows withheld); "
                   "refit with `pdjax reproduce --recalibrate` or `python optimise/calibrate.py`",
         "settings": SETTINGS,
@@ -277,10 +277,10 @@ def to_json(fit: Fit, loo=None, seconds=None):
         "score": paper.score(preds),
     }
     if loo is not None:
-        record["leave_one_out"] = {"predictions": [[*k, v] for k, v in loo.items()], "score": paper.score(loo)}
+        rec["leave_one_out"] = {"predictions": [[*k, v] for k, v in loo.items()], "score": paper.score(loo)}
     if seconds is not None:
-        record["seconds"] = seconds
-    return record
+        rec["seconds"] = seconds
+    return rec
 
 
 def run(out="pdjax/data/calibration.json", leave_one_out_refits=False, max_steps=40, tol=1e-7, without=None,

@@ -13,14 +13,14 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax.tasks import calibration
 from pdjax import io, paper
-from pdjax.paper.specimens import paper_beam
-from pdjax.model.frf import half_power_fit
-from pdjax.model.bands import lines
-from pdjax.model.linear import linear_frf, linear_response
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed, particle_mass
+from pdjax.model.bands import lines
+from pdjax.model.frf import half_power_fit
+from pdjax.model.linear import linear_frf, linear_response
+from pdjax.paper.specimens import paper_beam
+from pdjax.tasks import calibration
 
 DIAMETERS_MM, PACKINGS, KEYS = paper.DIAMETERS_MM, paper.PACKINGS, paper.KEYS
 

@@ -34,12 +34,12 @@ from jax.sharding import PartitionSpec as P
 
 from pdjax import paper
 from pdjax._validate import PdjaxInputError
-from pdjax.tasks import calibration
-from pdjax.paper.specimens import paper_beam
-from pdjax.model.frf import half_power_fit
-from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
+from pdjax.model.frf import half_power_fit
+from pdjax.model.linear import linear_frf
+from pdjax.paper.specimens import paper_beam
+from pdjax.tasks import calibration
 
 #: The Table-4 sweep: 3 diameters (mm) × 3 packings, each at the 3 measurement points.
 DIAMETERS_MM, PACKINGS, TABLE4_KEYS = paper.DIAMETERS_MM, paper.PACKINGS, paper.KEYS

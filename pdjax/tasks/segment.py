@@ -30,6 +30,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from pdjax._validate import PdjaxInputError, check_range
+from pdjax.bed.closure import closure_defaults
 from pdjax.bed.impact import (
     CONTACT_SMOOTHING,
     damping_coefficient,
@@ -42,7 +43,6 @@ from pdjax.bed.packing import Hole, ParticleBed, check_bed_in_hole, particle_mas
 from pdjax.bed.pressure import GRAVITY
 from pdjax.bed.shear import shear_energy_per_cycle
 from pdjax.model.results import RESULTS, check, from_diffrax
-from pdjax.bed.closure import closure_defaults
 
 #: Accepted excitation: frequency (Hz) and peak wall acceleration Γ (in g, lower end open).
 FREQUENCY_RANGE = (1.0, 2.0e4)

@@ -85,11 +85,11 @@ def beam_estimate(rs, data):
     **Returns** rows (mode, f, tip Γ, ζ from DEM transverse, ζ shear (9'), ζ measured).
     """
     from pdjax import paper
-    from pdjax.tasks.audit import audit
-    from pdjax.structures.beam import free_free_shapes
-    from pdjax.paper.specimens import paper_beam
     from pdjax.bed.packing import particle_mass
     from pdjax.bed.shear import fill_quadrature
+    from pdjax.paper.specimens import paper_beam
+    from pdjax.structures.beam import free_free_shapes
+    from pdjax.tasks.audit import audit
 
     beam = paper_beam()
     zeta_exp = paper.table4("experiment")[(0.5, 1.0)]
@@ -130,8 +130,8 @@ def beam_cost(rs, data):
     count from the 0.5 mm baseline runs (median wall s per simulated ms per particle), at
     the DEM's 5 GPa and at solid WC (600 GPa: time step ∝ E^(-1/2), 11x more steps).
     **Returns** a dict."""
-    from pdjax.paper.specimens import paper_beam
     from pdjax.bed.packing import particle_mass
+    from pdjax.paper.specimens import paper_beam
 
     base = [r for r in rs if r["diameter_mm"] == 0.5 and baseline(r, data)]
     per_particle = float(np.median([r["wall_s_per_ms"] / r["count"] for r in base]))
@@ -157,8 +157,8 @@ def mark_claims(rs, data, path):
                p["restitution"])
         p["model_over_dem_at_shipping"] = ratio[key]
         p["agreement_claimed"] = bool(baseline(p, data) and 1 / BAND <= ratio[key] <= BAND)
-    data["agreement"] = (f"agreement_claimed: baseline contact parameters and pdjax.tasks.segment (defaults, DEM's achieved "
-                         f"Θ) within a factor {BAND:g} of the wall-force route when shipped; tests/test_segment.py "
+    data["agreement"] = ("agreement_claimed: baseline contact parameters and pdjax.tasks.segment (defaults, DEM's "
+                         f"achieved Θ) within a factor {BAND:g} of the wall-force route when shipped; tests/test_segment.py "
                          "holds the model to it there")
     with open(path, "w") as f:
         json.dump(data, f, indent=1)

@@ -39,8 +39,8 @@ from pdjax.bed.material import DIAMETER_RANGE, STEEL
 from pdjax.bed.packing import PSI_SETTLED, Hole, ParticleBed
 from pdjax.model.bands import mode_bands
 from pdjax.model.system import modal_system
-from pdjax.structures.beam import Beam, Section
 from pdjax.paper.specimens import BEAM_SETUP, EMPTY_BEAM_DAMPING, paper_beam
+from pdjax.structures.beam import Beam, Section
 from pdjax.tasks.calibration import SETTINGS
 from pdjax.tasks.design.space import EPS, AbstractDesignSpace, AbstractPhysical, constraint_row
 
@@ -212,8 +212,8 @@ class BeamSpace(AbstractDesignSpace):
     def system(self, physical: BeamPhysical, material):
         """The calibrated ``ModalSystem`` of a physical design (closure: ``calibration.load()``)."""
         beam, beds = self.build(physical, material)
-        return modal_system(beam, beds, num_modes=self.num_modes, setup=BEAM_SETUP, spheres_per_hole=self.spheres_per_hole,
-                            shear_nodes=self.shear_nodes)
+        return modal_system(beam, beds, num_modes=self.num_modes, setup=BEAM_SETUP,
+                            spheres_per_hole=self.spheres_per_hole, shear_nodes=self.shear_nodes)
 
     def constraints(self, physical: BeamPhysical, material):
         """Every constraint with its margin: ``shared_constraints`` and the holes' walls (to

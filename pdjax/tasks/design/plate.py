@@ -38,11 +38,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from pdjax._validate import PdjaxInputError
+from pdjax.bed.closure import closure_defaults
 from pdjax.bed.material import DIAMETER_RANGE, TUNGSTEN_CARBIDE
 from pdjax.bed.packing import PSI_SETTLED, Hole, ParticleBed, fill_height
-from pdjax.model.linear import linear_frf
-from pdjax.bed.closure import closure_defaults
 from pdjax.model.bands import mode_bands, resonances
+from pdjax.model.linear import linear_frf
 from pdjax.model.system import ModalSystem, modal_system
 from pdjax.paper.specimens import PLATE_SETUP, POINT_2, arrangement_system, paper_plate
 from pdjax.paper.specimens import arrangement as paper_arrangement
@@ -271,7 +271,8 @@ class PlateSpace(AbstractDesignSpace):
         return self.shared_constraints(physical, self.particle_mass(physical, material))
 
     def report_damping(self, physical: PlatePhysical, material, accelerance=None):
-        """f and ζ of the first eight modes for reports, with the plate protocol's band rule (concrete, no gradient): bands placed on the design's own coupled resonances
+        """f and ζ of the first eight modes for reports, with the plate protocol's band rule
+        (concrete, no gradient): bands placed on the design's own coupled resonances
         (``resonances``, pairs within 1 % merged), the fit at the measurement point on the
         space's lines; NaN where a mode has no resolved peak of its own (modes 6–8 merge
         into the spheres' hump). ``accelerance`` (points, lines) reuses a computed FRF.
