@@ -26,12 +26,14 @@ from pdjax.bed.material import (  # noqa: E402
     Material,
     internal_friction,
 )
+from pdjax._validate import PdjaxInputError  # noqa: E402
 from pdjax.bed.packing import Hole, ParticleBed  # noqa: E402
 from pdjax.io import version as _version  # noqa: E402
 
 __version__ = _version()  # pyproject.toml's, read from the installed distribution
 
 __all__ = [
+    "PdjaxInputError",
     "ALUMINIUM",
     "STAINLESS_STEEL",
     "STEEL",

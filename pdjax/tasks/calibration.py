@@ -11,7 +11,7 @@ particle size, packing and mode:
 
 They are fitted by L-BFGS (optax) to the visible Table-4 values through the linearised
 model of ``pdjax.model.linear`` at the test level ``force_rms`` (the prediction route; the
-time-domain simulation checks it, tests/test_calibration.py). The loss is the mean squared
+time-domain simulation checks it, tests/tasks/test_calibration.py). The loss is the mean squared
 log10 error; the uncertainty is the Laplace (Gauss–Newton) covariance of the fitted
 unconstrained parameters. The shipped fit lives in ``pdjax/data/calibration.json``.
 """

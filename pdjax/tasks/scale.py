@@ -73,7 +73,7 @@ class Problem(eqx.Module):
 def predict_one(closure, problem: Problem, diameter, packing, spectral=True):
     """ζ of modes 1–5 (those of ``problem.bands``) at measurement points #1–#3, shape (3, 5),
     for one design (traceable); ``spectral`` (static): the lines by eigen-expansion
-    (``pdjax.model.linear._response``; ~3× faster than the LU route, the same ζ to ~1e-11)."""
+    (``pdjax.model.linear.modal_response``; ~3× faster than the LU route, the same ζ to ~1e-11)."""
     s = calibration.SETTINGS
     system = calibration.system(closure, problem.beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, packing))
     frf = linear_frf(system, problem.freqs, force_rms=s["force_rms_n"], band_hz=s["band_hz"],

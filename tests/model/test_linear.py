@@ -1,18 +1,16 @@
-"""Linearised frequency-domain route against the modal FRF and, at small amplitude, against
-the time-domain simulation it linearises."""
+"""The linearised route on the beam: unresolved modes at a node, the spectral route against the LU
+route with its gradient, and the spectral solve's fallback (the beam × plate checks of the
+route, the empty structure's modal FRF, the gradient and the rigid null space, are in test_system.py)."""
 
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 import pdjax  # noqa: F401
-from pdjax.paper.specimens import paper_beam
 from pdjax.model.bands import mode_bands
 from pdjax.structures.base import TestSetup
-from pdjax.model.frf import modal_frf
 from pdjax.model.response import linear_damping
 from pdjax.model.linear import linear_frf
 from pdjax.bed.material import TUNGSTEN_CARBIDE
@@ -24,29 +22,6 @@ def _small_bed_system(beam, diameter=0.5e-3):
     """Four modes, two spheres per hole, eight shear nodes: a bed small enough to compile fast."""
     return modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, diameter, 0.9), num_modes=4, spheres_per_hole=2,
                         shear_nodes=8, pressure_scale=5.0)
-
-
-def test_empty_structure_is_the_modal_frf(beam):
-    sys = modal_system(beam, None, num_modes=5)
-    f = jnp.arange(100.0, 6000.0, 1.0)
-    h = linear_frf(sys, f)
-    ha = modal_frf(f, sys.omega, sys.zeta, sys.phi_measure[:, 1], sys.phi_force)
-    assert float(jnp.max(jnp.abs(h[1] - ha) / jnp.abs(ha))) < 1e-10
-    _, zeta = linear_damping(sys)
-    np.testing.assert_allclose(np.asarray(zeta), np.asarray(sys.zeta[2:7]), rtol=2e-3)
-
-
-def test_gradient_matches_finite_differences(beam):
-    bands = mode_bands(np.asarray(modal_system(beam, None, num_modes=4).omega)[2:6] / (2 * math.pi))
-
-    @jax.jit
-    def zeta3(diameter):
-        return linear_damping(_small_bed_system(beam, diameter), modes=4, resolution_hz=1.0, bands=bands)[1][2]
-
-    d, h = 0.3e-3, 1e-7
-    g = jax.grad(zeta3)(d)
-    fd = (zeta3(d + h) - zeta3(d - h)) / (2 * h)
-    assert np.isfinite(g) and abs(g / fd - 1) < 1e-4, (g, fd)
 
 
 def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(beam):
@@ -67,31 +42,17 @@ def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(b
     assert np.isfinite(g).all() and abs(g[0] - 1) < 5e-3
 
 
-def test_rigid_motions_are_the_common_null_space(beam):
-    """The eigen-expansion splits off the rigid motions of structure and spheres together;
-    that is exact only if they carry no stiffness, damping or shear (``rigid_motions``)."""
-    from pdjax.model.linear import matrices, rigid_motions
-
-    sys = _small_bed_system(beam)
-    mass, stiffness, damping = matrices(sys)
-    null = rigid_motions(sys)
-    assert null.shape == (sys.num_modes + sys.num_spheres, sys.rigid_modes)
-    for matrix in (stiffness, damping):
-        assert float(jnp.max(jnp.abs(matrix @ null))) < 1e-12 * float(jnp.max(jnp.abs(matrix)))
-    assert float(jnp.max(jnp.abs(sys.psi_shear[:sys.rigid_modes]))) < 1e-12 * float(jnp.max(jnp.abs(sys.psi_shear)))
-
-
 def test_spectral_fallback_matrices_are_the_condensed_system(beam):
-    """The fallback's matrices, formed from the matrix-free product ``_dynamic`` column by
-    column, equal the condensed dynamic stiffness with structural and shear damping."""
+    """The fallback's matrices, formed from the matrix-free product ``condensed_product``
+    column by column, equal the condensed dynamic stiffness with structural and shear damping."""
     from pdjax import _linalg
-    from pdjax.model.linear import _apparent, _dynamic, condensed
+    from pdjax.model.linear import apparent_masses, condensed, condensed_product
 
     sys = _small_bed_system(beam)
     w = 2 * math.pi * jnp.arange(150.0, 3000.0, 50.0)
     shear = 1e-3 * jnp.outer(sys.omega + 1.0, sys.omega + 2.0)
     shear = shear + shear.T
-    a = _linalg._matrices(_dynamic, (sys, _apparent(sys, w), shear), w, sys.num_modes)
+    a = _linalg.product_matrices(condensed_product, (sys, apparent_masses(sys, w), shear), w, sys.num_modes)
     ref = condensed(sys, w) + 1j * w[:, None, None] * (jnp.diag(2 * sys.zeta * sys.omega) + shear)[None]
     assert float(jnp.max(jnp.abs(a - ref))) < 1e-12 * float(jnp.max(jnp.abs(ref)))
 

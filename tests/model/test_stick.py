@@ -15,7 +15,7 @@ import pdjax  # noqa: F401  (float64)
 from pdjax._validate import PdjaxInputError
 from pdjax.paper.specimens import paper_beam
 from pdjax.model.excitation import BandLimitedRandom
-from pdjax.model.linear import _response, linear_frf, linear_response
+from pdjax.model.linear import linear_frf, linear_response, modal_response
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 from pdjax.bed.shear import stick_dissipation, stick_rate
@@ -105,7 +105,7 @@ def test_linearised_shear_power_balances_the_input():
     coulomb = response(_system(None))[1]
     assert float(power["shear"]) < float(coulomb["shear"])  # sticking layers dissipate less
     # input: S_F Δf Σ Re(F̄ v) with v the excitation point's velocity per unit force
-    w, xq, _, psd = _response(sys, freqs, 0.5, 6400.0, 4)
+    w, xq, _, psd = modal_response(sys, freqs, 0.5, 6400.0, 4)
     drive = jnp.real(1j * w * (xq @ sys.phi_force))
     total = psd * 1.0 * float(jnp.sum(drive))
     assert sum(float(v) for v in power.values()) == pytest.approx(total, rel=1e-6)

@@ -225,9 +225,9 @@ def arrangement_holes(plate, name):
 
 
 def test_partial_arrangement_is_three_holes_each_way_over_four_fifths(plate):
-    """Three holes each way around the excitation, over 4/5 of their length from its edges;
-    ``arrangement_system`` is ``modal_system`` on that arrangement; the printed 3/5 cannot
-    hold the measured 402 g (docs/MODEL.md §11)."""
+    """Three holes each way around the excitation, over 4/5 of their length from its edges
+    (its mass: test_particle_mass_is_the_filled_volume[plate-partial]); the printed 3/5
+    cannot hold the measured 402 g (docs/MODEL.md §11)."""
     full_x, full_y = arrangement_holes(plate, "full")
     assert len(full_x) == len(full_y) == 4
     holes_x, holes_y = arrangement_holes(plate, "partial")
@@ -235,9 +235,6 @@ def test_partial_arrangement_is_three_holes_each_way_over_four_fifths(plate):
     for h in holes_x + holes_y:
         assert float(h.fill_start) == 0.0 and float(h.fill_end) == pytest.approx(0.24)
     assert sorted(0.15 + float(h.lateral) for h in holes_x) == pytest.approx([0.06, 0.12, 0.18])
-    sys = plate_system(plate, bed(), "partial", **SMALL)
-    assert float(sys.particle_mass) == pytest.approx(float(build("plate-partial", None, plate).system(bed())
-                                                           .particle_mass), rel=1e-14)
     printed = plate_system(plate, bed(), "partial", partial_fraction=PARTIAL_FRACTION_PRINTED, **SMALL)
     assert float(printed.particle_mass) < 0.8 * 0.402
 

@@ -252,3 +252,28 @@ def test_bad_inputs_name_the_parameter(make, name):
 def test_poisson_ratio_upper_bound():
     with pytest.raises(PdjaxInputError, match="poisson_ratio"):
         Plate(0.3, 0.3, H, Material(RHO, E, 0.5))
+
+
+def test_modes_are_the_leading_ritz_eigenpairs(plate):
+    """``plate.modes(k)`` (what ``modal_system`` couples) against the full Ritz eigensolve
+    ``modes(plate)`` (all N² modes, shapes evaluated independently): the same frequencies,
+    exact zeros for the three rigid modes, and the same modal FRF between the paper's points
+    (a sum over each repeated pair, whose basis is arbitrary)."""
+    from pdjax.model.frf import modal_frf
+    from pdjax.paper import PLATE_SETUP
+
+    k = 5
+    m = plate.modes(k)
+    f_all, c = _modes(plate)
+    keep = 3 + k
+    assert np.all(np.asarray(m.omega[:3]) == 0.0)
+    np.testing.assert_allclose(np.asarray(m.omega[3:]) / (2 * math.pi), np.asarray(f_all[3:keep]), rtol=1e-12)
+    excitation, measurement = np.asarray(PLATE_SETUP.excitation), np.asarray(PLATE_SETUP.measurement)
+    phi_e = _evaluate(plate, c[:, :keep], *excitation)[0]
+    phi_m = _evaluate(plate, c[:, :keep], *measurement[1])[0]
+    omega = jnp.concatenate([jnp.zeros(3), 2 * math.pi * f_all[3:keep]])
+    zeta = jnp.full(keep, 1e-3)
+    freqs = jnp.arange(300.0, 2000.0, 1.0)
+    reference = modal_frf(freqs, omega, zeta, phi_m, phi_e)
+    h = modal_frf(freqs, m.omega, zeta, plate.deflection(m, measurement[1]), plate.deflection(m, excitation))
+    assert float(jnp.max(jnp.abs(h - reference) / jnp.abs(reference))) < 1e-8

@@ -72,14 +72,22 @@ SHARDED = textwrap.dedent(f"""
     problem = scale.Problem.paper(top_hz={TOP_HZ})
     d, p = {DIAMETERS}, {PACKINGS}
     closure = calibration.load()
+    # spies on public names: where evaluate places the designs, and the designs each shard's
+    # batched call sees (traced once, inside the sharded function)
+    placed, shards, device_put, batched = [], [], jax.device_put, scale.batched
+    def put(x, *args, **kwargs):
+        y = device_put(x, *args, **kwargs)
+        placed.append(len(y.sharding.device_set))
+        return y
+    def spy(c, problem, d, p):
+        shards.append(list(d.shape))
+        return batched(c, problem, d, p)
+    jax.device_put, scale.batched = put, spy
     sharded = scale.evaluate(d, p, closure, problem, chunk=2)  # 2 chunks of 2 designs, one per device
-    mesh = scale.default_mesh()
-    x = scale._put(np.asarray(d[:2]), mesh)
-    out = scale._compiled(problem, mesh)(closure, x, x * 0 + 0.9)
+    jax.device_put, scale.batched = device_put, batched
     single = np.asarray(scale.predict_batch(closure, problem, d, p))
-    print(json.dumps({{"devices": len(jax.devices()), "placed_on": len(x.sharding.device_set),
-                      "out_on": len(out.sharding.device_set), "sharded": sharded.tolist(),
-                      "single": single.tolist()}}))
+    print(json.dumps({{"devices": len(jax.devices()), "placed_on": placed, "shards": shards,
+                      "sharded": sharded.tolist(), "single": single.tolist()}}))
 """)
 
 
@@ -87,7 +95,8 @@ def test_sharded_over_two_forced_devices_equals_single_device(unchunked):
     run = subprocess.run([sys.executable, "-c", SHARDED], capture_output=True, text=True, env=_env(), timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
     out = json.loads(run.stdout.strip().splitlines()[-1])
-    assert out["devices"] == 2 and out["placed_on"] == 2 and out["out_on"] == 2
+    # each chunk's designs and packings placed over both devices; one design per shard
+    assert out["devices"] == 2 and out["placed_on"] == [2] * 4 and out["shards"] == [[1]], out
     np.testing.assert_allclose(out["sharded"], out["single"], rtol=RTOL, atol=0)
     np.testing.assert_allclose(out["sharded"], unchunked, rtol=RTOL, atol=0)
 

@@ -158,7 +158,7 @@ def mark_claims(rs, data, path):
         p["model_over_dem_at_shipping"] = ratio[key]
         p["agreement_claimed"] = bool(baseline(p, data) and 1 / BAND <= ratio[key] <= BAND)
     data["agreement"] = ("agreement_claimed: baseline contact parameters and pdjax.tasks.segment (defaults, DEM's "
-                         f"achieved Θ) within a factor {BAND:g} of the wall-force route when shipped; tests/test_segment.py "
+                         f"achieved Θ) within a factor {BAND:g} of the wall-force route when shipped; tests/tasks/test_segment.py "
                          "holds the model to it there")
     with open(path, "w") as f:
         json.dump(data, f, indent=1)
