@@ -18,6 +18,7 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+from pdjax._validate import PdjaxInputError  # noqa: E402
 from pdjax.bed.material import (  # noqa: E402
     ALUMINIUM,
     STAINLESS_STEEL,
@@ -26,7 +27,6 @@ from pdjax.bed.material import (  # noqa: E402
     Material,
     internal_friction,
 )
-from pdjax._validate import PdjaxInputError  # noqa: E402
 from pdjax.bed.packing import Hole, ParticleBed  # noqa: E402
 from pdjax.io import version as _version  # noqa: E402
 

@@ -26,7 +26,8 @@ import time
 
 import numpy as np
 
-from pdjax import io
+from pdjax import io, paper
+from pdjax._validate import PdjaxInputError
 from pdjax.app.config import read_config
 
 #: The objectives a configuration may name, and the optimisers.
@@ -223,9 +224,7 @@ def _plate_plots(out_dir, record, space):
     import matplotlib.pyplot as plt
     from matplotlib.colors import Normalize
 
-    from pdjax.paper import PLATE_SETUP
-
-    EXCITATION_XY, MEASUREMENT_XY = np.asarray(PLATE_SETUP.excitation), np.asarray(PLATE_SETUP.measurement)
+    EXCITATION_XY, MEASUREMENT_XY = np.asarray(paper.PLATE_SETUP.excitation), np.asarray(paper.PLATE_SETUP.measurement)
 
     sign = -1 if record["objective"]["sense"] == "max" else 1
     convergence_figure(out_dir, record, f"plate, convergence, objective {record['objective']['name']}",
@@ -320,15 +319,14 @@ class BeamStudy:
     }
     #: The paper's tested beam configurations (Table 4): particle sizes (mm) × packing ratios,
     #: every hole filled over its full length, holes at lateral −12.5, 0, 12.5 mm on the mid-plane.
-    PAPER_SIZES_MM = (0.1, 0.3, 0.5)
-    PAPER_PACKINGS = (0.5, 0.9, 1.0)
+    PAPER_SIZES_MM, PAPER_PACKINGS = paper.DIAMETERS_MM, paper.PACKINGS
     route = "calibrated linearised model (pdjax.model.linear, calibration.SETTINGS); check: frf_damping"
 
     def check(self, config, where):
         # the beam's configuration keeps no ``structure`` key (its hash predates the key)
         config.pop("structure")
         if config["diameter_mm_max"] > config["hole_diameter_mm"] / 5.0:
-            raise ValueError(f"{where}: key 'diameter_mm_max' = {config['diameter_mm_max']!r} is outside the "
+            raise PdjaxInputError(f"{where}: key 'diameter_mm_max' = {config['diameter_mm_max']!r} is outside the "
                              f"allowed range (0, {config['hole_diameter_mm'] / 5.0:g}] mm (a fifth of the hole "
                              "diameter)")
 
@@ -363,7 +361,7 @@ class BeamStudy:
                 paper.append(s)
         eligible = [p for p in paper if p["within_budget"]]
         if not eligible:
-            raise ValueError(f"no configuration of the paper is within the mass budget {space.mass_budget:g} kg "
+            raise PdjaxInputError(f"no configuration of the paper is within the mass budget {space.mass_budget:g} kg "
                              "(raise mass_budget_fraction)")
         best = min(eligible, key=lambda s: sign * s["objective"])
         progress(f"paper's best within the budget: {best['diameter_mm']} mm, Theta {best['packing']}, "
@@ -438,7 +436,7 @@ class PlateStudy:
     def check(self, config, where):
         budget = config["mass_budget_g"]
         if budget != -1.0 and budget <= 0.0:
-            raise ValueError(f"{where}: key 'mass_budget_g' = {budget!r} is outside the allowed range (0, 5000] g "
+            raise PdjaxInputError(f"{where}: key 'mass_budget_g' = {budget!r} is outside the allowed range (0, 5000] g "
                              "(or -1: the paper's arrangement 2)")
 
     def space(self, config, progress):
