@@ -612,7 +612,8 @@ def main(argv=None):
     except Exception as exc:  # one line, no traceback; PdjaxInputError (bad input) among them
         text = str(exc).strip()
         message = _first_meaningful_line(text) if text else type(exc).__name__
-        if message.startswith("simulation") and hasattr(args, "packing"):  # name the failing configuration
+        failed_solve = type(exc).__name__ == "SimulationError" or message.startswith("the solve")
+        if failed_solve and hasattr(args, "packing"):  # name the failing configuration
             message += (f" [configuration: structure={args.structure}, material={args.material}, "
                         f"diameter_mm={args.diameter_mm}, packing={args.packing}]")
         print(f"pdjax {args.command}: error: {message}", file=sys.stderr)
