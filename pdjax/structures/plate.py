@@ -43,6 +43,7 @@ gradients, are not unique, so differentiate only quantities invariant within suc
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import solve_triangular
@@ -227,16 +228,22 @@ class Plate(AbstractStructure):
                     raise PdjaxInputError(
                         f"holes x{i} and y{j - len(xs)} cross at different depths (offset difference "
                         f"{float(d):g} m): crossing holes must lie at the same depth or at least a diameter apart")
-        own = [p * math.pi * h.radius**2 * h.fill_length for p, h in zip(packings, holes)]
-        shared = [0.0] * len(holes)
-        for i in xs:
-            for j in ys:
-                hx, hy = holes[i], holes[j]
-                apart = jnp.abs(hx.offset - hy.offset) >= hx.radius + hy.radius
-                v = jnp.where(apart, 0.0, crossing_volume(hx, hy, self, packings[i], packing_y=packings[j]))
-                shared[i] = shared[i] + 0.5 * v
-                shared[j] = shared[j] + 0.5 * v
-        return jnp.stack([o - v for o, v in zip(own, shared)])
+        packings = jnp.stack([jnp.asarray(p, jnp.float64) for p in packings])
+        own = jnp.stack([math.pi * h.radius**2 * h.fill_length for h in holes]) * packings
+        if not xs or not ys:
+            return own
+
+        def stack(idx):
+            return jax.tree.map(lambda *v: jnp.stack([jnp.asarray(x, jnp.float64) for x in v]), *[holes[i] for i in idx])
+
+        def one(hx, px, hy, py):  # the crossing of one x-hole with one y-hole
+            apart = jnp.abs(hx.offset - hy.offset) >= hx.radius + hy.radius
+            return jnp.where(apart, 0.0, crossing_volume(hx, hy, self, px, packing_y=py))
+
+        xs_, ys_ = jnp.asarray(xs), jnp.asarray(ys)
+        shared = jax.vmap(jax.vmap(one, (None, None, 0, 0)), (0, 0, None, None))(
+            stack(xs), packings[xs_], stack(ys), packings[ys_])  # (x-holes, y-holes)
+        return own.at[xs_].add(-0.5 * jnp.sum(shared, axis=1)).at[ys_].add(-0.5 * jnp.sum(shared, axis=0))
 
     def check_points(self, points, name):
         points = np.asarray(points, dtype=float)
