@@ -127,8 +127,8 @@ def arrangement(plate: Plate, name="full", excitation_xy=None, partial_fraction=
 
 
 def _with_holes(plate, holes_x, holes_y):
-    return Plate(plate.length, plate.width, plate.thickness, plate.material, holes_x, holes_y, plate.line_mass_x,
-                 plate.line_mass_y, plate.basis_size, plate.quadrature_order, damping=plate.damping)
+    """``plate`` with its holes replaced (the same holes, other fill extents)."""
+    return eqx.tree_at(lambda p: (p.holes_x, p.holes_y), plate, (holes_x, holes_y))
 
 
 def sphere_count(share, spheres_per_hole):

@@ -169,16 +169,14 @@ class Plate(AbstractStructure):
 
     @property
     def mass(self):
-        """Total mass in the strip model: solid plate − ρπR²·length per hole + particles, kg."""
-        rho = self.material.density
-        holes = sum(rho * math.pi * h.radius**2 * h.length for h in self.holes_x + self.holes_y)
+        """Total mass in the strip model: ``empty_mass`` + the line masses' particles, kg."""
         particles = sum(mu * h.fill_length for mu, h in zip(self.line_mass_x, self.holes_x)) + sum(
             mu * h.fill_length for mu, h in zip(self.line_mass_y, self.holes_y))
-        return rho * self.length * self.width * self.thickness - holes + particles
+        return self.empty_mass + particles
 
     @property
     def empty_mass(self):
-        """Mass without particles in the strip model, kg."""
+        """Mass without particles in the strip model: solid plate − ρπR²·length per hole, kg."""
         rho = self.material.density
         holes = sum(rho * math.pi * h.radius**2 * h.length for h in self.holes_x + self.holes_y)
         return rho * self.length * self.width * self.thickness - holes
@@ -234,7 +232,8 @@ class Plate(AbstractStructure):
             return own
 
         def stack(idx):
-            return jax.tree.map(lambda *v: jnp.stack([jnp.asarray(x, jnp.float64) for x in v]), *[holes[i] for i in idx])
+            return jax.tree.map(lambda *v: jnp.stack([jnp.asarray(x, jnp.float64) for x in v]),
+                                *[holes[i] for i in idx])
 
         def one(hx, px, hy, py):  # the crossing of one x-hole with one y-hole
             apart = jnp.abs(hx.offset - hy.offset) >= hx.radius + hy.radius
