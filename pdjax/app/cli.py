@@ -66,9 +66,16 @@ def _system(args, bed):
     (``--uncalibrated``: the physical one)."""
     from pdjax import paper
 
+    kwargs = {"calibrated": not getattr(args, "uncalibrated", False)}
+    if getattr(args, "closure", "contact") == "granular":
+        from pdjax.bed.closure import load_granular
+        from pdjax.tasks.closure_fit import SETTINGS, host_damping
+
+        kwargs = {"granular": load_granular(), "spheres_per_hole": SETTINGS["spheres_per_hole"]}
+        if args.structure == "beam" and args.num_modes <= len(host_damping()):
+            kwargs["zeta"] = host_damping()[:args.num_modes]
     return paper.specimen_system(args.structure, bed, args.num_modes, getattr(args, "arrangement", None),
-                                 getattr(args, "partial_fraction", None),
-                                 calibrated=not getattr(args, "uncalibrated", False))
+                                 getattr(args, "partial_fraction", None), **kwargs)
 
 
 def _resolve_structure(args):
@@ -112,7 +119,22 @@ def _damping(args):
 
     _resolve_structure(args)
     bed = _bed(args)
-    level = SETTINGS["force_rms_n"] if args.force_rms is None else args.force_rms
+    granular = args.closure == "granular"
+    if granular and args.uncalibrated:
+        from pdjax._validate import PdjaxInputError
+
+        raise PdjaxInputError("--uncalibrated applies to --closure contact only")
+    if granular and args.route != "linear":
+        from pdjax._validate import PdjaxInputError
+
+        raise PdjaxInputError("--closure granular has the linear route only (its time-domain counterpart is not "
+                              "built yet: docs/MODEL.md §18)")
+    if args.force_rms is not None:
+        level = args.force_rms
+    else:
+        from pdjax.tasks.closure_fit import TEST_LEVEL_N
+
+        level = TEST_LEVEL_N if granular else SETTINGS["force_rms_n"]
     check_range(level, "force_rms", 0.0, lo_open=True, unit="N")
     protocol = paper.PROTOCOLS[args.structure]
     count = protocol.reported_modes
@@ -122,7 +144,10 @@ def _damping(args):
     bands = search_bands(system, count, protocol.band_rule)
     if args.route == "linear":
         # one compiled function (cached between runs), not hundreds of eager op compilations
-        result = eqx.filter_jit(damping)(system, "linear", count, point - 1, bands, force_rms=level, iterations=4)
+        from pdjax.tasks.closure_fit import SETTINGS as GRANULAR_SETTINGS
+
+        result = eqx.filter_jit(damping)(system, "linear", count, point - 1, bands, force_rms=level,
+                                         iterations=GRANULAR_SETTINGS["iterations"] if granular else 4)
     else:
         if not args.json:
             print(f"simulating the paper's {args.structure}, {args.diameter_mm} mm {args.material}, packing "
@@ -143,6 +168,7 @@ def _damping(args):
         "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k]) if np.isfinite(z[k]) else None}
                   for k in range(len(z))],
         "route": route, "material": args.material, "calibrated": not args.uncalibrated,
+        "closure": args.closure, "force_rms_n": float(level),
     }
     if protocol.arrangements:
         out.update({"arrangement": args.arrangement, "measurement_point": args.point, "unresolved_modes": bad})
@@ -334,6 +360,60 @@ def _calibrate(args):
         print(json.dumps(result))
 
 
+def _closure(args):
+    from pdjax.bed.closure import granular_record
+
+    def say(text):
+        if not args.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+    if args.refit:
+        from pdjax.tasks import closure_fit
+
+        rec = closure_fit.run(args.out, steps=args.steps, progress=say)
+    else:
+        rec = granular_record()
+    out = {"parameters": rec["parameters"], "score": rec["score"], "force_rms_n": rec["force_rms_n"],
+           "lift_coefficient": rec["lift_coefficient"], "host_damping": rec["host_damping"],
+           "withheld_predictions": rec["withheld_predictions"]}
+    if args.json:
+        print(json.dumps(out))
+        return
+    for name, p in out["parameters"].items():
+        flag = "  AT BOUND" if p["at_bound"] else ""
+        print(f"{name:>13} = {p['value']:.4g} ± {p['std']:.2g} {p['unit']}  "
+              f"(range {p['lower']:g}-{p['upper']:g}){flag}")
+        print(f"{'':>15}{p['meaning']}")
+    by = ", ".join(f"{d} mm {v:.3f}" for d, v in out["score"]["by_diameter"].items())
+    print(f"score (mean |log10|) overall {out['score']['overall']:.3f}: {by}; at {out['force_rms_n']:g} N RMS")
+
+
+def _amplitude(args):
+    from pdjax import io
+    from pdjax.tasks import amplitude
+
+    levels = amplitude.DEFAULT_LEVELS if args.levels is None else amplitude.levels_from_text(args.levels)
+
+    def say(i, n, force):
+        if not args.quiet:
+            print(f"  [{i}/{n}] {force:.3g} N", file=sys.stderr, flush=True)
+
+    result = amplitude.curves(args.structure, args.diameter_mm, args.packing, levels, material=args.material,
+                              progress=say)
+    import os
+
+    io.write_json(os.path.join(args.out, "amplitude.json"), result)
+    amplitude.plot(result, os.path.join(args.out, "amplitude.png"))
+    if args.json:
+        print(json.dumps(result))
+        return
+    print(f"{'force N':>9} {'Γrms g':>7} {'χ':>6} " + " ".join(f"{'ζ' + str(m['mode']):>8}" for m in result["modes"]))
+    for i, force in enumerate(result["force_rms_n"]):
+        print(f"{force:9.3g} {result['gamma_rms'][i]:7.2f} {result['lifted_fraction'][i]:6.3f} "
+              + " ".join(f"{m['zeta'][i]:8.4f}" for m in result["modes"]))
+    print(f"wrote {args.out}/amplitude.json and amplitude.png")
+
+
 def _pair(text):
     """``--without D_MM,THETA``: two numbers."""
     parts = text.split(",")
@@ -487,7 +567,11 @@ def build_parser():
                    help="linear: calibrated linearised model, the prediction route (default, seconds); "
                         "frf: simulate the test in the time domain and fit the H1 (tens of seconds)")
     p.add_argument("--force-rms", type=float, default=None,
-                   help="test level: random force RMS over 0-6.4 kHz, N (default: the calibration's, 0.5)")
+                   help="test level: random force RMS over 0-6.4 kHz, N (default: the closure's, 0.5 for contact, "
+                        "the paper's 10 for granular)")
+    p.add_argument("--closure", choices=("contact", "granular"), default="contact",
+                   help="contact: the calibrated equivalent-sphere closure at 0.5 N (default); granular: seated "
+                        "columns that lift off, fitted at the paper's 10 N (docs/MODEL.md §18; linear route)")
     p.add_argument("--uncalibrated", action="store_true", help="the model's physical defaults, not the fitted closure")
     p.add_argument("--resolution-hz", type=float, default=1.0, help="FRF line spacing, Hz (default 1)")
     p.add_argument("--averages", type=int, default=2, help="FRF averages (default 2)")
@@ -557,6 +641,36 @@ def build_parser():
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_optimise, own_config=True)
+
+    p = _command(sub, commands, "closure", "the granular closure's fitted parameters, their ranges and score",
+                 "The granular closure (docs/MODEL.md §18): each fitted parameter with its 1σ, the range fixed "
+                 "before fitting, unit, meaning and source, and the fit's score on the visible Table-4 rows at the "
+                 "paper's 10 N RMS test level. --refit fits it again (minutes).")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--refit", action="store_true", help="refit to the visible Table-4 rows and write --out")
+    p.add_argument("--out", default="pdjax/data/granular.json",
+                   help="with --refit: where to write the record (default pdjax/data/granular.json)")
+    p.add_argument("--steps", type=int, default=10, help="with --refit: Levenberg-Marquardt steps at most (default 10)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=_closure)
+
+    p = _command(sub, commands, "amplitude", "damping against the random force level, per mode, with the bed's regime",
+                 "Modal damping of the paper's beam (default) or plate with particle-filled holes under the "
+                 "granular closure at a series of random-force levels (N RMS over 0-6.4 kHz), with the bed's RMS "
+                 "wall acceleration and lifted fraction; writes amplitude.json and amplitude.png to --out.")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="TOML file of option values (keys as the long options, with _ for -); flags override it")
+    p.add_argument("--structure", default="beam", help="beam (default) or plate (every hole filled)")
+    p.add_argument("--diameter-mm", type=float, default=0.5, help="particle diameter, mm (default 0.5)")
+    p.add_argument("--packing", type=float, default=1.0, help="volumetric packing ratio Θ in (0, 1] (default 1)")
+    p.add_argument("--material", default="tungsten_carbide",
+                   help="tungsten_carbide (default), stainless_steel or aluminium")
+    p.add_argument("--levels", metavar="N1,N2,...", default=None,
+                   help="force levels, N RMS, comma-separated (default 8 log-spaced over 0.1-30 N)")
+    p.add_argument("--out", default="out/amplitude", help="output folder (default out/amplitude)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=_amplitude)
 
     p = _command(sub, commands, "modes", "natural frequencies of the drilled structure with empty holes",
                  "Natural frequencies of the paper's drilled beam or plate with empty holes.")

@@ -21,8 +21,11 @@ import math
 
 import jax
 import jax.numpy as jnp
+import optimistix as optx
 
 from pdjax import _linalg
+from pdjax._validate import concrete
+from pdjax.bed import granular
 from pdjax.bed.impact import resting_contact
 from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
 from pdjax.model.system import ModalSystem
@@ -103,6 +106,8 @@ def modal_response(sys: ModalSystem, freqs, force_rms, band_hz, iterations, spec
     psd = force_rms**2 / band_hz
     force = jnp.broadcast_to(sys.phi_force.astype(complex), (w.shape[0], sys.num_modes))
     structural = jnp.diag(2.0 * sys.zeta * sys.omega)
+    if sys.granular:
+        return (w, *_granular_response(sys, w, force, structural, psd, band_hz, iterations), psd)
     if sys.stick_length is not None:
         base = condensed(sys, w) + 1j * w[:, None, None] * structural[None]
         return (w, *_stick_response(sys, w, base, force, psd * df, iterations), psd)
@@ -182,6 +187,136 @@ def _stick_response(sys, w, base, force, weight, iterations):
     return solve(g), g
 
 
+#: Relative tolerance (on logarithms of the linearisation's coefficients) of the granular
+#: closure's fixed point.
+FIXED_POINT_RTOL = 1e-6
+
+
+def bed_impedance(sys: ModalSystem, w, lifted, coupling, loss):
+    """Force per wall velocity (N·s/m) of each granular bed element at the lines ``w`` (rad/s),
+    (lines, spheres): (1 − χ) iωm M(ω)/m seated + χ Z_lift lifted (``pdjax.bed.granular``),
+    with ``lifted`` χ, the lifted bed's ``coupling`` dashpot (N·s/m) and the seated bed's
+    quality factor ``loss`` Q, each per element."""
+    m = sys.sphere_mass[None]
+    return ((1.0 - lifted)[None] * 1j * w[:, None] * m * _seated(sys, w, loss)
+            + lifted[None] * granular.maxwell_impedance(w[:, None], m, coupling[None]))
+
+
+def _seated(sys, w, loss):
+    """M(ω)/m of each element, (lines, spheres), at per-element quality factors ``loss``."""
+    return granular.seated_mass(w[:, None], sys.column_height[None], sys.column_fraction[None], sys.column_speed[None],
+                                loss[None, :, None], sys.column_base[None])
+
+
+def bed_statistics(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=1024):
+    """The granular closure's converged state at each bed element (spheres order), over the whole
+    force band: ``"wall_acceleration"`` and ``"bed_acceleration"`` RMS (m/s²; the seated bed's,
+    which decides lift-off), ``"lifted"`` χ, ``"coupling"`` the lifted bed's dashpot (N·s/m)."""
+    if not sys.granular:
+        raise ValueError("bed_statistics needs a system built with a GranularClosure")
+    _, _, (_, lifted, coupling, sigma_bed, sigma_wall, loss), _ = modal_response(sys, freqs, force_rms, band_hz,
+                                                                                  iterations)
+    return {"wall_acceleration": sigma_wall, "bed_acceleration": sigma_bed, "lifted": lifted, "coupling": coupling,
+            "loss": loss}
+
+
+def statistics_lines(w, band_hz):
+    """Lines (rad/s) over the whole force band 0–``band_hz`` at the spacing of ``w``: the
+    quadrature of the response statistics of the granular closure (the lines of a damping
+    fit cover only the modes' search bands). ``w`` itself when it is traced."""
+    w_np = concrete(w)
+    if w_np is None or concrete(band_hz) is None:
+        return w
+    step = float(w_np[1] - w_np[0])
+    return jnp.arange(0.5 * step, 2.0 * math.pi * float(band_hz), step)
+
+
+def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
+    """x_q (lines, modes) and the converged linearisation ``(shear, lifted χ, coupling, σ_bed,
+    σ_wall, Q)`` of the granular closure (docs/MODEL.md §18), by fixed-point iteration on the
+    response statistics over the whole force band (``statistics_lines``), per bed element:
+
+    * σ_bed, the seated bed's RMS acceleration (the wall's, σ_wall, filtered by |M(ω)/m|²:
+      its contact force over m) → the lifted fraction χ and the bed's micro-slip loss
+      1/Q (``granular.seated_loss``);
+    * σ_rel, the RMS wall velocity relative to the lifted bed → the impacts' dashpot;
+
+    and per shear node the RMS slider rate → the Coulomb shear's equivalent damping, in series
+    with the layers' stick stiffness T/δ_y (``sys.stick_length``, always set for a granular
+    system; ``shear``: the nodes' modal impedance s²Z, lines × nodes)."""
+    psi, phi, n, s = sys.psi_shear, sys.phi_spheres, sys.num_modes, sys.layer_spacing
+    stats = statistics_lines(w, band_hz)
+    weight = psd * (stats[1] - stats[0])
+    limit = sys.shear_weight / s  # the Coulomb sliders' force T per node, N
+
+    def node_impedance(lines, c):  # s²·(iωc in series with the stick spring k = T/δ_y), (lines, nodes)
+        iwc = 1j * lines[:, None] * c[None]
+        split = 1.0 / (1.0 + iwc * sys.stick_length[None] / limit[None])  # k/(k + iωc)
+        return s[None] ** 2 * iwc * split, jnp.abs(split) ** 2
+
+    def solve(lines, state):
+        c_shear, lifted, coupling, loss = state
+        z = bed_impedance(sys, lines, lifted, coupling, loss)
+        dyn = (_modal_sum(phi, 1j * lines[:, None] * z) + _modal_sum(psi, node_impedance(lines, c_shear)[0])
+               + jnp.diag(sys.omega**2)[None] - lines[:, None, None] ** 2 * jnp.eye(n)[None]
+               + 1j * lines[:, None, None] * structural[None])
+        rhs = jnp.broadcast_to(force[:1], (lines.shape[0], n))
+        # LAPACK-free: a jit-ed jacfwd of LAPACK solves can wedge XLA's CPU thread pool (_linalg)
+        return _linalg.solve(dyn, rhs, plain=True)
+
+    mass = sys.sphere_mass
+    stuck = 1e3 * limit / sys.stick_length / stats[0]  # a slider's dashpot where its node is a spring to 1e-3
+
+    def update(y, _):
+        """One pass: the statistics of the response under the linearisation ``y`` = (ln c_shear, χ,
+        ln coupling, ln Q) and the linearisation they give; aux (σ_bed, σ_wall)."""
+        state = (jnp.exp(y[0]), y[1], jnp.exp(y[2]), jnp.exp(y[3]))
+        x = solve(stats, state)
+        u = x @ phi  # wall displacement at each element per unit force
+        wall = stats[:, None] ** 4 * jnp.abs(u) ** 2
+        sigma_wall = jnp.sqrt(weight * jnp.sum(wall, axis=0))
+        # the bed lifts when its contact force would turn tensile: wall motion above the seated
+        # bed's own resonance, which does not reach the bed, does not lift it
+        sigma_bed = jnp.sqrt(weight * jnp.sum(jnp.abs(_seated(sys, stats, state[3])) ** 2 * wall, axis=0))
+        lifted = granular.lifted_fraction(sigma_bed, sys.lift_threshold)
+        iwm = 1j * stats[:, None] * mass[None]
+        share = jnp.abs(iwm / (state[2][None] + iwm)) ** 2  # |v_rel / v_wall|²
+        sigma_rel = jnp.sqrt(weight * jnp.sum(stats[:, None] ** 2 * jnp.abs(u) ** 2 * share, axis=0))
+        # a bed that follows the wall, and a slider that sticks, have a dashpot that grows without
+        # bound as the level falls (their relative rates vanish with it): each is capped, smoothly,
+        # where it is rigid to 1e-3 over the band (c/m = 1e3 ω_top; ωc = 1e3 k at the lowest line)
+        coupling = _harmonic_cap(granular.lifted_coupling(mass, sigma_rel, sys.lift_coefficient, sys.gravity),
+                                 1e3 * mass * stats[-1])
+        c_shear = state[0]
+        if psi.shape[1]:
+            rate = s[None] * ((stats[:, None] * x) @ psi)  # slip rate per unit force, up to the factor i
+            slider = node_impedance(stats, state[0])[1]  # |slider rate / slip rate|²
+            sigma = jnp.sqrt(weight * jnp.sum(slider * jnp.abs(rate) ** 2, axis=0))
+            c_shear = _harmonic_cap(limit * math.sqrt(2.0 / math.pi) / (sigma + 1e-300), stuck)
+        loss = granular.seated_loss(sigma_bed, sys.column_loss, sys.gravity)
+        return (jnp.log(c_shear), lifted, jnp.log(coupling), jnp.log(loss)), (sigma_bed, sigma_wall)
+
+    # first pass from a bed seated and at rest (Q at its small-strain value, sliders stuck), whose
+    # lifted part does not follow the wall (σ_rel = σ_v): the fixed point of a perfectly following
+    # bed (σ_rel = 0, an infinite dashpot) is not the physical one
+    zero = jnp.zeros_like(mass)
+    start = (jnp.log(stuck), zero, jnp.full_like(mass, -1e3),
+             jnp.log(granular.seated_loss(zero, sys.column_loss, sys.gravity)))
+    y0 = jax.lax.stop_gradient(update(start, None)[0])
+    # then to the fixed point, differentiated by the implicit function theorem (optimistix);
+    # ``iterations`` bounds the passes (a solve that does not converge raises)
+    sol = optx.fixed_point(update, optx.FixedPointIteration(rtol=FIXED_POINT_RTOL, atol=1e-9, damp=0.3), y0,
+                           has_aux=True, max_steps=iterations, adjoint=optx.ImplicitAdjoint())
+    y, (sigma_bed, sigma_wall) = sol.value, sol.aux
+    state = (jnp.exp(y[0]), y[1], jnp.exp(y[2]), jnp.exp(y[3]))
+    return solve(w, state), (node_impedance(w, state[0])[0], state[1], state[2], sigma_bed, sigma_wall, state[3])
+
+
+def _harmonic_cap(c, cap):
+    """c and ``cap`` combined as dashpots in series, 1/(1/c + 1/cap): c below the cap, at most the cap."""
+    return c * cap / (c + cap)
+
+
 def _sphere_displacement(sys, w, xq):
     """x of the spheres from the modes' x_q (lines, modes): g φᵀx_q/(k − ω²m + iωc)."""
     _, k, c = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)
@@ -213,9 +348,18 @@ def linear_dissipation(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_h
 def linear_response(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):
     """``(linear_frf(...), linear_dissipation(...))`` from one solve of the lines."""
     w, xq, shear, psd = modal_response(sys, freqs, force_rms, band_hz, iterations)
+    df = freqs[1] - freqs[0]
+    if sys.granular:  # the dissipative parts of the bed's and the shear nodes' impedances
+        nodes, lifted, coupling, _, _, loss = shear
+        structural = jnp.diag(2.0 * sys.zeta * sys.omega)
+        v = 1j * w[:, None] * (xq @ sys.phi_spheres)
+        bed = psd * df * jnp.sum(jnp.real(bed_impedance(sys, w, lifted, coupling, loss)) * jnp.abs(v) ** 2)
+        rate = (w[:, None] * xq) @ sys.psi_shear  # Re(g/(iω)) = Im(g)/ω per unit modal rate
+        shear_power = psd * df * jnp.sum(jnp.imag(nodes) / w[:, None] * jnp.abs(rate) ** 2)
+        return _accelerance(sys, w, xq), {"structural": _power(structural, w, xq, psd * df), "shear": shear_power,
+                                          "impact": bed}
     x = jnp.concatenate([xq, _sphere_displacement(sys, w, xq)], axis=1)
     damping = matrices(sys)[2]
-    df = freqs[1] - freqs[0]
     if sys.stick_length is None:
         full_shear = jnp.zeros_like(damping).at[:sys.num_modes, :sys.num_modes].set(shear)
         shear_power = _power(full_shear, w, x, psd * df)

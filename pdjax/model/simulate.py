@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax._validate import check_range
+from pdjax._validate import PdjaxInputError, check_range
 from pdjax.bed.impact import resting_contact, wall_contacts
 from pdjax.bed.shear import shear_traction, stick_dissipation, stick_rate
 from pdjax.model.results import RESULTS, check, from_diffrax
@@ -167,6 +167,9 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
     **Raises** a runtime error naming the fix if the step budget is exhausted or the step
     collapses.
     """
+    if sys.granular:
+        raise PdjaxInputError("simulate: a system built with a GranularClosure has no time-domain model yet "
+                              "(docs/MODEL.md §18); use the linearised route")
     duration = float(duration)
     check_range(duration, "duration", 0.0, lo_open=True, unit="s")
     check_range(sample_rate, "sample_rate", 0.0, lo_open=True, unit="Hz")

@@ -26,9 +26,10 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from pdjax._validate import PdjaxInputError, check_range, concrete
-from pdjax.bed.closure import closure_defaults
+from pdjax.bed import granular as granular_bed
+from pdjax.bed.closure import GranularClosure, closure_defaults
 from pdjax.bed.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, resting_contact
-from pdjax.bed.packing import ParticleBed, check_bed_in_hole, layer_spacing
+from pdjax.bed.packing import ParticleBed, check_bed_in_hole, fill_height, layer_spacing, segment_fraction
 from pdjax.bed.pressure import GRAVITY
 from pdjax.bed.shear import fill_quadrature, relative_slope, shear_force_per_length
 from pdjax.structures.base import AbstractStructure, Modes, TestSetup
@@ -61,6 +62,22 @@ class ModalSystem(eqx.Module):
     #: Stick length δ_y of the inter-layer contacts at each shear node, m (``shear.stick_rate``);
     #: None: pure Coulomb sliding, the shipped law.
     stick_length: Float[Array, " n"] | None = None
+    #: The granular closure's bed (``pdjax.bed.granular``; None: the contact closure): each
+    #: sphere's columns — heights (m), mass fractions, wave speeds (m/s), the stiffness per unit
+    #: mass of the wall contacts they stand on (1/s²) — and lift-off threshold (m/s²); the
+    #: seated bed's micro-slip loss coefficient η (``granular.seated_loss``) and the lifted bed's κ.
+    column_height: Float[Array, "j q"] | None = None
+    column_fraction: Float[Array, "j q"] | None = None
+    column_speed: Float[Array, "j q"] | None = None
+    column_base: Float[Array, "j q"] | None = None
+    lift_threshold: Float[Array, " j"] | None = None
+    column_loss: Float[Array, ""] | None = None
+    lift_coefficient: Float[Array, ""] | None = None
+
+    @property
+    def granular(self):
+        """Whether the beds follow the granular closure (seated columns / lifted mass)."""
+        return self.column_height is not None
 
     @property
     def num_modes(self):
@@ -115,7 +132,8 @@ def modal_system(structure: AbstractStructure, beds: ParticleBed | tuple | None 
                  zeta=None, setup: TestSetup | None = None, spheres_per_hole: int = 5, restitution=None,
                  contact_modulus=None, pressure_scale=None, shear_nodes: int = 24,
                  slip_rate_smoothing=SLIP_RATE_SMOOTHING, contact_smoothing=CONTACT_SMOOTHING, gravity=GRAVITY,
-                 calibrated=True, stick_ratio=None, modes: Modes | None = None):
+                 calibrated=True, stick_ratio=None, modes: Modes | None = None,
+                 granular: GranularClosure | None = None):
     """Assemble the modal model of ``structure`` with particle ``beds`` in its holes.
 
     **Arguments:** ``beds`` ``None`` (empty structure), one ``ParticleBed`` for every hole,
@@ -132,7 +150,11 @@ def modal_system(structure: AbstractStructure, beds: ParticleBed | tuple | None 
     ``stick_ratio`` λ: the layers' contacts stick below a slip δ_y = λ s (s the layer
     spacing; ``shear.stick_rate``, docs/MODEL.md §13), default None: pure Coulomb sliding;
     ``modes`` the structure's ``modes(num_modes)`` when already computed (design studies
-    reuse them). **Raises** ``PdjaxInputError`` for a point off the structure, a bed that
+    reuse them); ``granular`` a ``GranularClosure``: the beds as seated columns that lift off
+    (``pdjax.bed.granular``, docs/MODEL.md §18) on the linearised route, the shear at the
+    gravity pressure (``pressure_scale`` 1 unless given) with the layers' Mindlin stick
+    (``stick_ratio`` ``granular.STICK_RATIO`` unless given).
+    **Raises** ``PdjaxInputError`` for a point off the structure, a bed that
     does not fit its hole, or a mode set that splits a repeated pair.
     """
     setup = structure.default_setup() if setup is None else setup
@@ -143,6 +165,9 @@ def modal_system(structure: AbstractStructure, beds: ParticleBed | tuple | None 
     zeta = structure.structural_damping(num_modes) if zeta is None else zeta
     zeta = check_range(jnp.broadcast_to(jnp.asarray(zeta, jnp.float64), (num_modes,)), "zeta", 0.0, 1.0,
                        hi_open=True)
+    if granular is not None:
+        pressure_scale = 1.0 if pressure_scale is None else pressure_scale
+        stick_ratio = granular_bed.STICK_RATIO if stick_ratio is None else stick_ratio
     restitution, contact_modulus, pressure_scale = closure_defaults(restitution, contact_modulus, pressure_scale,
                                                                     calibrated)
     pressure_scale = check_range(pressure_scale, "pressure_scale", 0.0)
@@ -159,7 +184,7 @@ def modal_system(structure: AbstractStructure, beds: ParticleBed | tuple | None 
                               f"basis of the pair; use {num_modes - 1} or {num_modes + 1}")
     return _assemble(structure, modes, holes, along_x, filled, zeta, setup, spheres_per_hole, _traced(restitution),
                      _traced(contact_modulus), pressure_scale, shear_nodes, _traced(slip_rate_smoothing),
-                     _traced(contact_smoothing), _traced(gravity), stick_ratio)
+                     _traced(contact_smoothing), _traced(gravity), stick_ratio, granular)
 
 
 def _stack(items):
@@ -168,7 +193,8 @@ def _stack(items):
 
 @eqx.filter_jit
 def _assemble(structure, modes, holes, along_x, beds, zeta, setup, spheres_per_hole, restitution, contact_modulus,
-              pressure_scale, shear_nodes, slip_rate_smoothing, contact_smoothing, gravity, stick_ratio=None):
+              pressure_scale, shear_nodes, slip_rate_smoothing, contact_smoothing, gravity, stick_ratio=None,
+              granular=None):
     """The numerical core of ``modal_system``, compiled once per shape (eager op-by-op
     execution of the same code costs seconds of small compilations)."""
     r = structure.rigid_modes
@@ -193,23 +219,44 @@ def _assemble(structure, modes, holes, along_x, beds, zeta, setup, spheres_per_h
         t = pressure_scale * shear_force_per_length(bed, hole, gravity)
         sp = equivalent_spheres(bed, hole, structure.material, count, restitution, contact_modulus, contact_smoothing)
         phi = structure.along_hole(modes, hole, ax, sp.positions)[0]
+        if granular is None:
+            cols = ()
+        else:
+            top = fill_height(bed.packing, hole.radius)
+            height, fraction = granular_bed.columns(top, hole.radius)
+            area = segment_fraction(top, hole.radius) * math.pi * hole.radius**2
+            cols = (height, fraction, granular_bed.column_speeds(bed, height, granular.softness, granular.cohesion,
+                                                                 gravity),
+                    granular_bed.wall_layer_stiffness(bed, structure.material, height, granular.cohesion,
+                                                      granular.wall_softness, gravity),
+                    granular_bed.lift_threshold(bed, top, granular.cohesion, gravity),
+                    jnp.full_like(w, granular_bed.stuck_bed_slip(bed, top, area, t, s, granular.softness,
+                                                                 granular.cohesion, gravity)))
         return (psi, w * s * t, jnp.full_like(w, s), phi, bed.bulk_density * volume / count, sp.gap, sp.stiffness,
-                sp.restitution)
+                sp.restitution, cols)
 
-    psi, weight, spacing, phi, mass, gap, stiffness, e = jax.vmap(one)(
+    psi, weight, spacing, phi, mass, gap, stiffness, e, cols = jax.vmap(one)(
         _stack(beds), _stack(holes), jnp.asarray(along_x), volumes)
 
     def by_hole(a):  # (holes, modes, k) -> (modes, holes * k), hole by hole
         return jnp.moveaxis(a, 0, 1).reshape(a.shape[1], -1)
 
-    def rep(a):
-        return jnp.repeat(a, count)
+    def rep(a):  # per hole -> per sphere
+        return jnp.repeat(a, count, axis=0)
+
+    stuck = 0.0  # the stuck bed's own shear slip, in series with the contacts' stick (granular closure)
+    if granular is not None:
+        height, fraction, speed, base, threshold = (rep(a) for a in cols[:5])
+        stuck = cols[5].reshape(-1)
+        common.update(column_height=height, column_fraction=fraction, column_speed=speed, column_base=base,
+                      lift_threshold=threshold, column_loss=granular.micro_slip,
+                      lift_coefficient=jnp.asarray(granular_bed.LIFT_COEFFICIENT))
 
     spacing = spacing.reshape(-1)
     return ModalSystem(omega, zeta, phi_force, phi_measure, by_hole(phi), by_hole(psi), weight.reshape(-1), spacing,
                        sphere_mass=rep(mass), sphere_gap=rep(gap), sphere_stiffness=rep(stiffness),
                        sphere_alpha=jax.vmap(damping_coefficient)(rep(e)),
-                       stick_length=None if stick_ratio is None else stick_ratio * spacing, **common)
+                       stick_length=None if stick_ratio is None else stick_ratio * spacing + stuck, **common)
 
 
 def stack_systems(systems):

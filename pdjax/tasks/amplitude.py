@@ -1,0 +1,128 @@
+"""Damping against excitation level (``pdjax amplitude``): the granular closure's modal damping
+of the paper's beam or plate at a series of random-force levels, with the bed's regime (RMS wall
+acceleration Γ_rms in g and lifted fraction χ, averaged over the bed by mass) at each.
+
+A bed that stays seated (Γ_rms ≪ 1) damps through its columns' acoustics only, independently of
+the level; as the walls pass g the bed lifts for a growing fraction of the time and the impacts'
+momentum sink takes over (docs/MODEL.md §18).
+"""
+
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pdjax import paper
+from pdjax._validate import PdjaxInputError, check_range
+from pdjax.bed.closure import GRANULAR_NAMES, GranularClosure, load_granular
+from pdjax.bed.material import PARTICLE_MATERIALS
+from pdjax.bed.packing import ParticleBed
+from pdjax.bed.pressure import GRAVITY
+from pdjax.model.bands import lines, search_bands
+from pdjax.model.linear import bed_statistics
+from pdjax.model.response import linear_damping
+from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, host_damping
+
+#: Default levels: random force RMS over 0–6.4 kHz, N (8 log-spaced over 0.1–30 N).
+DEFAULT_LEVELS = tuple(float(x) for x in np.geomspace(0.1, 30.0, 8))
+LEVEL_RANGE = (1e-3, 1e3)  # N
+
+
+def _system(structure, bed, closure, num_modes=None):
+    protocol = paper.PROTOCOLS[structure]
+    num_modes = SETTINGS["num_modes"] if structure == "beam" else protocol.model_modes
+    kwargs = {"granular": closure, "spheres_per_hole": SETTINGS["spheres_per_hole"]}
+    if structure == "beam":
+        kwargs["zeta"] = host_damping()[:num_modes] if num_modes <= 6 else None
+    return paper.specimen_system(structure, bed, num_modes, **kwargs), protocol
+
+
+def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS,
+           closure: GranularClosure | None = None, material="tungsten_carbide", progress=None):
+    """ζ and resonance frequency of each reported mode at each level (N RMS), and the bed's
+    mass-averaged Γ_rms and χ. **Returns** the ``pdjax amplitude`` JSON object."""
+    if structure not in paper.PROTOCOLS:
+        raise PdjaxInputError(f"structure = {structure!r} is not one of {', '.join(map(repr, paper.SPECIMENS))}")
+    if material not in PARTICLE_MATERIALS:
+        raise PdjaxInputError(f"material = {material!r} is not one of {', '.join(sorted(PARTICLE_MATERIALS))}")
+    levels = [float(check_range(x, "force level", *LEVEL_RANGE, unit="N")) for x in levels]
+    if len(levels) < 2:
+        raise PdjaxInputError(f"levels = {levels} needs at least 2 force levels")
+    closure = load_granular() if closure is None else closure
+    bed = ParticleBed(PARTICLE_MATERIALS[material], diameter_mm * 1e-3, packing)
+    sys, protocol = _system(structure, bed, closure)
+    bands = search_bands(sys, protocol.reported_modes, protocol.band_rule)
+    point = protocol.default_point - 1
+    freqs = lines(bands, SETTINGS["resolution_hz"])
+
+    @jax.jit
+    def at(force):
+        d = linear_damping(sys, modes=protocol.reported_modes, bands=bands, measurement=point,
+                           resolution_hz=SETTINGS["resolution_hz"], iterations=SETTINGS["iterations"],
+                           force_rms=force, band_hz=SETTINGS["band_hz"])
+        stats = bed_statistics(sys, freqs, force, SETTINGS["band_hz"], SETTINGS["iterations"])
+        share = sys.sphere_mass / jnp.sum(sys.sphere_mass)
+        return (d.frequency_hz, d.zeta, jnp.sum(share * stats["wall_acceleration"]) / GRAVITY,
+                jnp.sum(share * stats["lifted"]))
+
+    rows = []
+    for i, force in enumerate(levels):
+        rows.append([np.asarray(a) for a in at(jnp.asarray(force, jnp.float64))])
+        if progress is not None:
+            progress(i + 1, len(levels), force)
+    f = np.array([r[0] for r in rows])
+    z = np.array([r[1] for r in rows])
+    return {"structure": structure, "diameter_mm": float(diameter_mm), "packing": float(packing), "material": material,
+            "force_rms_n": levels,
+            "gamma_rms": [float(r[2]) for r in rows], "lifted_fraction": [float(r[3]) for r in rows],
+            "modes": [{"mode": k + 1, "frequency_hz": [float(x) for x in f[:, k]], "zeta": [float(x) for x in z[:, k]]}
+                      for k in range(z.shape[1])],
+            "closure": {n: float(getattr(closure, n)) for n in GRANULAR_NAMES},
+            "paper_level_n": TEST_LEVEL_N}
+
+
+def plot(result, path):
+    """ζ against force level per mode (log–log) over the bed's regime: RMS wall acceleration
+    Γ_rms at the bed and lifted fraction χ, with the levels where Γ_rms ≥ 1 g shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pdjax import io
+
+    force = np.asarray(result["force_rms_n"])
+    gamma = np.asarray(result["gamma_rms"])
+    fig, (ax, reg) = plt.subplots(2, 1, figsize=(7.0, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]})
+    for m in result["modes"]:
+        ax.loglog(force, m["zeta"], "o-", label=f"mode {m['mode']} ({np.median(m['frequency_hz']):.0f} Hz)")
+    lifted = gamma >= 1.0
+    for a in (ax, reg):
+        if lifted.any():
+            a.axvspan(force[np.argmax(lifted)], force[-1], color="0.9", zorder=0)
+        a.axvline(result["paper_level_n"], color="k", ls=":", lw=1)
+    ax.set_ylabel("damping ratio ζ")
+    ax.set_title(f"{result['structure']}: {result['diameter_mm']} mm {result['material']}, Θ = {result['packing']}"
+                 f" (dotted: the paper's {result['paper_level_n']:g} N; shaded: Γ_rms ≥ 1 g)", fontsize=9)
+    ax.legend(fontsize=7, loc="best")
+    reg.loglog(force, gamma, "k.-", label="Γ_rms at the bed (g)")
+    reg.loglog(force, np.maximum(result["lifted_fraction"], 1e-6), "r.-", label="lifted fraction χ")
+    reg.axhline(1.0, color="0.5", lw=0.8)
+    reg.set_ylim(1e-4, None)
+    reg.set_xlabel("random force, N RMS (0–6.4 kHz)")
+    reg.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    io.save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
+def levels_from_text(text):
+    """``--levels`` "0.1,1,10" → a list of floats (N)."""
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise PdjaxInputError(f"--levels = {text!r} must be comma-separated numbers (N RMS)") from None
+
+
+

@@ -1,0 +1,110 @@
+"""``pdjax amplitude`` (``pdjax.tasks.amplitude``): damping against force level under the granular
+closure — a bed that locks at low level, a curve that moves with the level, the host's damping
+without particles, and the command's files and errors."""
+
+import json
+
+import pytest
+
+from pdjax.app import cli
+from pdjax.bed.material import Material
+from pdjax.tasks import amplitude
+
+
+@pytest.fixture(scope="module")
+def curve():
+    return amplitude.curves("beam", 0.5, 1.0, levels=(0.1, 1.0, 10.0, 30.0))
+
+
+def test_low_level_does_not_exceed_the_paper_level(curve):
+    """At 0.1 N the bed is seated (locked): no mode's ζ exceeds 1.5× its 10 N value (a pure
+    Coulomb closure would rise as 1/amplitude)."""
+    i_low, i_test = 0, curve["force_rms_n"].index(10.0)
+    for m in curve["modes"]:
+        assert m["zeta"][i_low] <= 1.5 * m["zeta"][i_test], m
+    assert curve["lifted_fraction"][i_low] < 1e-3 < curve["lifted_fraction"][i_test]
+    assert curve["gamma_rms"][i_low] < 1.0 < curve["gamma_rms"][i_test]
+
+
+def test_curve_depends_on_level(curve):
+    """The damping of some mode changes by more than 30 % between 0.1 and 30 N (not flat)."""
+    change = max(max(m["zeta"]) / min(m["zeta"]) for m in curve["modes"])
+    assert change > 1.3
+
+
+def test_massless_bed_gives_host_damping(beam, monkeypatch):
+    """Zero bed mass: every level gives the host's own damping (the fit's host damping of the beam)."""
+    from pdjax.bed import material
+    from pdjax.tasks.closure_fit import host_damping
+
+    feather = Material(1e-6, 600e9, 0.22, name="feather")
+    monkeypatch.setitem(material.PARTICLE_MATERIALS, "feather", feather)
+    result = amplitude.curves("beam", 0.5, 1.0, levels=(0.1, 30.0), material="feather")
+    for k, m in enumerate(result["modes"]):
+        assert m["zeta"] == pytest.approx([host_damping()[k]] * 2, rel=0.03)
+
+
+def test_command_writes_json_and_figure(tmp_path, capsys):
+    out = tmp_path / "amp"
+    assert cli.main(["amplitude", "--diameter-mm", "0.1", "--packing", "0.5", "--levels", "0.1,10",
+                     "--out", str(out), "--json", "--quiet"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert set(printed) >= {"structure", "diameter_mm", "packing", "force_rms_n", "modes"}
+    assert printed["force_rms_n"] == [0.1, 10.0]
+    assert [m["mode"] for m in printed["modes"]] == [1, 2, 3, 4, 5]
+    assert all(len(m["zeta"]) == len(m["frequency_hz"]) == 2 for m in printed["modes"])
+    assert json.loads((out / "amplitude.json").read_text()) == printed
+    assert (out / "amplitude.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--levels", "0.1,abc"], ["--levels", "'0.1,abc'", "N RMS"]),
+    (["--levels", "0.1,5000"], ["force level", "5000", "N"]),
+    (["--levels", "1"], ["levels", "at least 2"]),
+    (["--structure", "disc"], ["structure", "'disc'", "'beam'", "'plate'"]),
+    (["--packing", "1.5"], ["packing", "1.5"]),
+])
+def test_bad_input_one_line_and_nothing_written(tmp_path, capsys, argv, words):
+    out = tmp_path / "amp"
+    assert cli.main(["amplitude", "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and all(w in err for w in words), err
+    assert not out.exists()
+
+
+def test_closure_command_contract(capsys):
+    """``pdjax closure --json``: every fitted parameter with value, 1σ, the pre-fixed range (the
+    value inside it), unit, meaning and source; at most 4 of them; the score of the shipped fit."""
+    assert cli.main(["closure", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert 1 <= len(out["parameters"]) <= 4
+    for name, p in out["parameters"].items():
+        assert set(p) >= {"value", "std", "lower", "upper", "unit", "meaning", "source"}, name
+        assert p["lower"] <= p["value"] <= p["upper"] and p["std"] >= 0.0 and p["source"]
+    assert set(out["score"]["by_diameter"]) == {"0.1", "0.5"}
+    assert out["force_rms_n"] == 10.0
+
+
+def test_shipped_closure_record_reproduces():
+    """The shipped record's predictions follow from its parameters (same settings, same code)
+    and its score from those predictions and Table 4."""
+    from pdjax import paper
+    from pdjax.bed.closure import granular_record, load_granular
+    from pdjax.tasks.closure_fit import predict
+
+    rec = granular_record()
+    keys = [(p[0], p[1]) for p in rec["predictions"]]
+    zeta = predict(load_granular(), keys, rec["force_rms_n"])
+    assert zeta.tolist() == pytest.approx([p[2] for p in rec["predictions"]], rel=1e-6)
+    score = paper.score({k: list(z) for k, z in zip(keys, zeta)})
+    assert score["overall"] == pytest.approx(rec["score"]["overall"], rel=1e-6)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--closure", "granular", "--route", "frf"], ["--closure granular", "linear route only"]),
+    (["--closure", "granular", "--uncalibrated"], ["--uncalibrated", "--closure contact"]),
+])
+def test_damping_granular_bad_combinations(capsys, argv, words):
+    assert cli.main(["damping", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and all(w in err for w in words), err
