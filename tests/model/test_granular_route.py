@@ -80,7 +80,7 @@ def test_gradient_matches_finite_differences(beam, bands):
 
     def energy(x):
         sys = modal_system(beam, bed, num_modes=MODES, spheres_per_hole=2, granular=GranularClosure(*x))
-        return jnp.sum(jnp.abs(linear_frf(sys, freqs, 10.0, 6400.0, 256)[0]) ** 2)
+        return jnp.sum(jnp.abs(linear_frf(sys, freqs, 10.0, 6400.0, 1024)[0]) ** 2)
 
     f = jax.jit(energy)
     grad = jax.jit(jax.grad(energy))(x0)

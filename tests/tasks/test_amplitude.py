@@ -4,6 +4,7 @@ without particles, and the command's files and errors."""
 
 import json
 
+import numpy as np
 import pytest
 
 from pdjax.app import cli
@@ -95,7 +96,7 @@ def test_shipped_closure_record_reproduces():
     rec = granular_record()
     keys = [(p[0], p[1]) for p in rec["predictions"]]
     zeta = predict(load_granular(), keys, rec["force_rms_n"])
-    assert zeta.tolist() == pytest.approx([p[2] for p in rec["predictions"]], rel=1e-6)
+    np.testing.assert_allclose(zeta, [p[2] for p in rec["predictions"]], rtol=1e-6)
     score = paper.score({k: list(z) for k, z in zip(keys, zeta)})
     assert score["overall"] == pytest.approx(rec["score"]["overall"], rel=1e-6)
 
