@@ -69,11 +69,9 @@ def _system(args, bed):
     kwargs = {"calibrated": not getattr(args, "uncalibrated", False)}
     if getattr(args, "closure", "contact") == "granular":
         from pdjax.bed.closure import load_granular
-        from pdjax.tasks.closure_fit import SETTINGS, host_damping
+        from pdjax.tasks.closure_fit import specimen_kwargs
 
-        kwargs = {"granular": load_granular(), "spheres_per_hole": SETTINGS["spheres_per_hole"]}
-        if args.structure == "beam" and args.num_modes <= len(host_damping()):
-            kwargs["zeta"] = host_damping()[:args.num_modes]
+        kwargs = specimen_kwargs(args.structure, args.num_modes, load_granular())
     return paper.specimen_system(args.structure, bed, args.num_modes, getattr(args, "arrangement", None),
                                  getattr(args, "partial_fraction", None), **kwargs)
 
@@ -474,14 +472,19 @@ def config_options(parser):
     return table
 
 
-def _model_args(p):
+def _bed_args(p):
+    """--config and the particle bed's options (diameter, packing, material)."""
     p.add_argument("--config", metavar="FILE.toml",
                    help="TOML file of option values (keys as the long options, with _ for -); flags override it")
-    p.add_argument("--structure", default="beam", help="beam (the paper's test beam); damping also takes plate")
     p.add_argument("--diameter-mm", type=float, default=0.5, help="particle diameter, mm (default 0.5)")
     p.add_argument("--packing", type=float, default=1.0, help="volumetric packing ratio Θ in (0, 1] (default 1)")
     p.add_argument("--material", default="tungsten_carbide",
                    help="tungsten_carbide (default), stainless_steel or aluminium")
+
+
+def _model_args(p):
+    _bed_args(p)
+    p.add_argument("--structure", default="beam", help="beam (the paper's test beam); damping also takes plate")
     p.add_argument("--num-modes", type=int, default=6, help="elastic modes in the model (default 6; plate 12)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random excitation (default 0)")
 
@@ -610,12 +613,7 @@ def build_parser():
                  "Dissipation per cycle per metre of a particle-filled hole segment whose wall is vibrated "
                  "harmonically across the hole (reduced model; the DEM reference is in validation/dem). "
                  "Options may come from --config FILE.toml.")
-    p.add_argument("--config", metavar="FILE.toml",
-                   help="TOML file of option values (keys as the long options, with _ for -); flags override it")
-    p.add_argument("--diameter-mm", type=float, default=0.5, help="particle diameter, mm (default 0.5)")
-    p.add_argument("--packing", type=float, default=1.0, help="volumetric packing ratio Θ in (0, 1] (default 1)")
-    p.add_argument("--material", default="tungsten_carbide",
-                   help="tungsten_carbide (default), stainless_steel or aluminium")
+    _bed_args(p)
     p.add_argument("--frequency-hz", type=float, default=None,
                    help="wall vibration frequency f, Hz (required: here or in --config)")
     p.add_argument("--gamma", type=float, default=None,
@@ -658,13 +656,8 @@ def build_parser():
                  "Modal damping of the paper's beam (default) or plate with particle-filled holes under the "
                  "granular closure at a series of random-force levels (N RMS over 0-6.4 kHz), with the bed's RMS "
                  "wall acceleration and lifted fraction; writes amplitude.json and amplitude.png to --out.")
-    p.add_argument("--config", metavar="FILE.toml",
-                   help="TOML file of option values (keys as the long options, with _ for -); flags override it")
+    _bed_args(p)
     p.add_argument("--structure", default="beam", help="beam (default) or plate (every hole filled)")
-    p.add_argument("--diameter-mm", type=float, default=0.5, help="particle diameter, mm (default 0.5)")
-    p.add_argument("--packing", type=float, default=1.0, help="volumetric packing ratio Θ in (0, 1] (default 1)")
-    p.add_argument("--material", default="tungsten_carbide",
-                   help="tungsten_carbide (default), stainless_steel or aluminium")
     p.add_argument("--levels", metavar="N1,N2,...", default=None,
                    help="force levels, N RMS, comma-separated (default 8 log-spaced over 0.1-30 N)")
     p.add_argument("--out", default="out/amplitude", help="output folder (default out/amplitude)")

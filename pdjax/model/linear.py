@@ -181,7 +181,7 @@ def _stick_response(sys, w, base, force, weight, iterations):
         rate = s[None] * ((w[:, None] * solve(g)) @ psi)  # slip rate per unit force, up to the factor i
         sigma = jnp.sqrt(weight * jnp.sum(share * jnp.abs(rate) ** 2, axis=0))
         c = limit * math.sqrt(2.0 / math.pi) / (sigma + 1e-300)
-        split = 1.0 / (1.0 + 1j * w[:, None] * c[None] * sys.stick_length[None] / limit[None])  # k/(k + iωc)
+        split = _slider_share(1j * w[:, None] * c[None], sys.stick_length, limit)
         share = jnp.abs(split) ** 2
         g = s[None] ** 2 * 1j * w[:, None] * c[None] * split
     return solve(g), g
@@ -251,7 +251,7 @@ def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
 
     def node_impedance(lines, c):  # s²·(iωc in series with the stick spring k = T/δ_y), (lines, nodes)
         iwc = 1j * lines[:, None] * c[None]
-        split = 1.0 / (1.0 + iwc * sys.stick_length[None] / limit[None])  # k/(k + iωc)
+        split = _slider_share(iwc, sys.stick_length, limit)
         return s[None] ** 2 * iwc * split, jnp.abs(split) ** 2
 
     def solve(lines, state):
@@ -310,6 +310,12 @@ def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
     y, (sigma_bed, sigma_wall) = sol.value, sol.aux
     state = (jnp.exp(y[0]), y[1], jnp.exp(y[2]), jnp.exp(y[3]))
     return solve(w, state), (node_impedance(w, state[0])[0], state[1], state[2], sigma_bed, sigma_wall, state[3])
+
+
+def _slider_share(iwc, stick_length, limit):
+    """k/(k + iωc) of a Jenkins node (the stick spring k = T/δ_y in series with the slider's
+    dashpot c): the slider's share of the node's slip rate, (lines, nodes) from ``iwc`` = iωc."""
+    return 1.0 / (1.0 + iwc * stick_length[None] / limit[None])
 
 
 def _harmonic_cap(c, cap):

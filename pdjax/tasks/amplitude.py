@@ -21,20 +21,17 @@ from pdjax.bed.pressure import GRAVITY
 from pdjax.model.bands import lines, search_bands
 from pdjax.model.linear import bed_statistics
 from pdjax.model.response import linear_damping
-from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, host_damping
+from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, specimen_kwargs
 
 #: Default levels: random force RMS over 0–6.4 kHz, N (8 log-spaced over 0.1–30 N).
 DEFAULT_LEVELS = tuple(float(x) for x in np.geomspace(0.1, 30.0, 8))
 LEVEL_RANGE = (1e-3, 1e3)  # N
 
 
-def _system(structure, bed, closure, num_modes=None):
+def _system(structure, bed, closure):
     protocol = paper.PROTOCOLS[structure]
     num_modes = SETTINGS["num_modes"] if structure == "beam" else protocol.model_modes
-    kwargs = {"granular": closure, "spheres_per_hole": SETTINGS["spheres_per_hole"]}
-    if structure == "beam":
-        kwargs["zeta"] = host_damping()[:num_modes] if num_modes <= 6 else None
-    return paper.specimen_system(structure, bed, num_modes, **kwargs), protocol
+    return paper.specimen_system(structure, bed, num_modes, **specimen_kwargs(structure, num_modes, closure)), protocol
 
 
 def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS,

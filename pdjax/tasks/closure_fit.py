@@ -56,6 +56,16 @@ def host_damping():
     return np.concatenate([host, empty[5:]])
 
 
+def specimen_kwargs(structure, num_modes, closure):
+    """``modal_system`` keywords of a granular prediction on the paper's ``structure`` with
+    ``num_modes`` modes: the closure, the fit's spheres per hole and, on the beam, the fit's
+    host damping (for as many modes as it gives)."""
+    kwargs = {"granular": closure, "spheres_per_hole": SETTINGS["spheres_per_hole"]}
+    if structure == "beam" and num_modes <= SETTINGS["num_modes"]:
+        kwargs["zeta"] = host_damping()[:num_modes]
+    return kwargs
+
+
 def log_sigma(zeta, frequency_hz=SOLID_BEAM_FREQUENCIES_HZ[:5]):
     """Uncertainty (log10) of measured ζ (…, modes) at their resonances ``frequency_hz`` from
     the line spacing, with the model error."""
