@@ -122,11 +122,6 @@ def _damping(args):
         from pdjax._validate import PdjaxInputError
 
         raise PdjaxInputError("--uncalibrated applies to --closure contact only")
-    if granular and args.route != "linear":
-        from pdjax._validate import PdjaxInputError
-
-        raise PdjaxInputError("--closure granular has the linear route only (its time-domain counterpart is not "
-                              "built yet: docs/MODEL.md §18)")
     if args.force_rms is not None:
         level = args.force_rms
     else:
@@ -574,7 +569,7 @@ def build_parser():
                         "the paper's 10 for granular)")
     p.add_argument("--closure", choices=("contact", "granular"), default="contact",
                    help="contact: the calibrated equivalent-sphere closure at 0.5 N (default); granular: seated "
-                        "columns that lift off, fitted at the paper's 10 N (docs/MODEL.md §18; linear route)")
+                        "columns that lift off, fitted at the paper's 10 N on the linear route (docs/MODEL.md §18)")
     p.add_argument("--uncalibrated", action="store_true", help="the model's physical defaults, not the fitted closure")
     p.add_argument("--resolution-hz", type=float, default=1.0, help="FRF line spacing, Hz (default 1)")
     p.add_argument("--averages", type=int, default=2, help="FRF averages (default 2)")

@@ -32,7 +32,7 @@ from pdjax.app.config import read_config
 
 #: The objectives a configuration may name, and the optimisers.
 CHOICES = {"objective": ("min_damping", "damping_per_mass", "peak_accelerance", "rms_accelerance"),
-           "method": ("adam", "lbfgs")}
+           "method": ("adam", "lbfgs"), "closure": ("contact", "granular")}
 #: Keys of every study: (default, type, lo, hi, unit); each structure adds its own.
 COMMON = {
     "materials": (["tungsten_carbide", "stainless_steel", "aluminium"], list, None, None, ""),
@@ -47,7 +47,23 @@ COMMON = {
     "checkpoint_every": (5, int, 1, 10000, ""),
     "shear_nodes": (24, int, 2, 64, ""),
     "time_domain": (True, bool, None, None, ""),
+    # the bed's closure and the test level (random force RMS over 0-6.4 kHz); -1: the closure's
+    # own level, 0.5 N for "contact" (its calibration), the paper's 10 N for "granular"
+    "closure": ("contact", str, None, None, ""),
+    "force_rms_n": (-1.0, float, -1.0, 100.0, "N"),
 }
+
+
+def _level(config, where):
+    """The study's test level, N RMS (None: the closure's own); one line naming the key if it is
+    neither -1 nor positive."""
+    level = config["force_rms_n"]
+    if level == -1.0:
+        return None
+    if not level > 0.0:
+        raise PdjaxInputError(f"{where}: key 'force_rms_n' = {level!r} is outside the allowed range (0, 100] N "
+                              "(or -1: the closure's own level)")
+    return level
 
 
 def _finite(values):
@@ -314,7 +330,7 @@ class BeamStudy:
         "method": COMMON["method"],
         "steps": (30, int, 1, 10000, ""),
         **{k: COMMON[k] for k in ("starts", "seed", "learning_rate", "start_scale", "checkpoint_every",
-                                  "shear_nodes", "time_domain")},
+                                  "shear_nodes", "time_domain", "closure", "force_rms_n")},
         "match_paper_mass": (True, bool, None, None, ""),
     }
     #: The paper's tested beam configurations (Table 4): particle sizes (mm) × packing ratios,
@@ -325,6 +341,7 @@ class BeamStudy:
     def check(self, config, where):
         # the beam's configuration keeps no ``structure`` key (its hash predates the key)
         config.pop("structure")
+        _level(config, where)
         if config["diameter_mm_max"] > config["hole_diameter_mm"] / 5.0:
             raise PdjaxInputError(f"{where}: key 'diameter_mm_max' = {config['diameter_mm_max']!r} is outside the "
                              f"allowed range (0, {config['hole_diameter_mm'] / 5.0:g}] mm (a fifth of the hole "
@@ -338,7 +355,8 @@ class BeamStudy:
                           diameter_range=(config["diameter_mm_min"] * 1e-3, config["diameter_mm_max"] * 1e-3),
                           packing_min=config["packing_min"], min_fill_length=config["min_fill_length_mm"] * 1e-3,
                           max_offset=None if config["max_offset_mm"] < 0 else config["max_offset_mm"] * 1e-3,
-                          shear_nodes=config["shear_nodes"])
+                          shear_nodes=config["shear_nodes"], closure=config["closure"],
+                          force_rms=_level(config, "config"))
 
     def band(self, config, space):
         return tuple(config["band_hz"])
@@ -390,7 +408,8 @@ class BeamStudy:
                 "structure_mass_kg": space.structure_mass,
                 "diameter_range_m": list(space.diameter_range), "packing_min": space.packing_min,
                 "min_fill_length_m": space.min_fill_length, "max_offset_m": space.max_offset,
-                "hole_diameter_m": space.hole_diameter, "holes": space.holes}
+                "hole_diameter_m": space.hole_diameter, "holes": space.holes,
+                "closure": "granular" if space.granular else "contact", "force_rms_n": space.force_rms}
 
     write_csv = staticmethod(_beam_csv)
     plots = staticmethod(_beam_plots)
@@ -429,11 +448,14 @@ class PlateStudy:
         "shear_nodes": COMMON["shear_nodes"],
         "resolution_hz": (1.0, float, 0.25, 5.0, "Hz"),
         "time_domain": COMMON["time_domain"],
+        "closure": COMMON["closure"],
+        "force_rms_n": COMMON["force_rms_n"],
     }
     ARRANGEMENT_NAMES = {"full": "arrangement 1 (full)", "partial": "arrangement 2 (partial)"}
     route = "calibrated linearised model on the traceable plate system (pdjax.tasks.design.plate)"
 
     def check(self, config, where):
+        _level(config, where)
         budget = config["mass_budget_g"]
         if budget != -1.0 and budget <= 0.0:
             raise PdjaxInputError(f"{where}: key 'mass_budget_g' = {budget!r} is outside the allowed range (0, 5000] g "
@@ -449,7 +471,7 @@ class PlateStudy:
                            resolution_hz=config["resolution_hz"], measurement=config["point"] - 1,
                            diameter_range=(config["diameter_mm_min"] * 1e-3, config["diameter_mm_max"] * 1e-3),
                            packing_min=config["packing_min"], min_fill_length=config["min_fill_length_mm"] * 1e-3,
-                           mass_budget=budget)
+                           mass_budget=budget, closure=config["closure"], force_rms=_level(config, "config"))
 
     def band(self, config, space):
         """The accelerance objectives' band, Hz: ``band_hz``, or modes 2–8 (mode 2's band's
@@ -502,7 +524,8 @@ class PlateStudy:
                 "bands_hz": [list(space.bands[0]), list(space.bands[1])],
                 "lines_hz": [float(space.freqs[0]), float(space.freqs[-1]), space.resolution_hz],
                 "spheres_per_hole": space.spheres_per_hole, "num_modes": space.num_modes,
-                "basis_size": space.basis_size}
+                "basis_size": space.basis_size, "closure": "granular" if space.granular else "contact",
+                "force_rms_n": space.force_rms}
 
     write_csv = staticmethod(_plate_csv)
     plots = staticmethod(_plate_plots)

@@ -236,3 +236,37 @@ def lifted_coupling(mass, sigma_relative_velocity, lift=LIFT_COEFFICIENT, gravit
     Coulomb-like momentum sink F = κ m g, on the RMS velocity ``sigma_relative_velocity`` (m/s)
     of the wall relative to the bed."""
     return math.sqrt(2.0 / math.pi) * lift * mass * gravity / jnp.maximum(sigma_relative_velocity, 1e-30)
+
+
+# ---------------------------------------------------------------------- the time-domain bed
+
+#: Time constant (s) of the running mean square of a bed element's acceleration from which the
+#: time-domain route sets its micro-slip loss (``seated_loss``): 16 periods of the paper's first
+#: bending mode, so the estimate of a 6.4 kHz-wide response scatters by ~5 %.
+LOSS_WINDOW_S = 0.05
+
+
+def seated_compliance(heights, fractions, speeds, base):
+    """J (s²), the low-frequency term of the seated bed's dynamic mass, M(ω)/m = 1 + ω²J + O(ω⁴):
+    Σ_i f_i (h_i²/(3c_i²) + 1/β_i) over the columns (``seated_mass``; tan z/z = 1 + z²/3 + …).
+    The time-domain bed is one mass on a contact of this compliance: resonant at ω_s = 1/√J,
+    the columns' mass-weighted first resonance."""
+    quarter = jnp.where(heights > 0, heights / jnp.where(heights > 0, speeds, 1.0), 0.0) ** 2 / 3.0
+    return jnp.sum(fractions * (quarter + 1.0 / base), axis=-1)
+
+
+def seated_contact(mass, compliance, load):
+    """Hertz constant K (N/m^{3/2}) of the contact δ ↦ Kδ^{3/2} of a bed element of ``mass`` (kg)
+    whose tangent stiffness at its static ``load`` F₀ (N: weight and cohesion) is m/J
+    (``seated_compliance``): 1.5 K δ₀^{1/2} = m/J with δ₀ = (F₀/K)^{2/3}, so
+    K = (m/(1.5 J F₀^{1/3}))^{3/2}. Hertz's F^{1/3} stiffening is the effective medium's: its
+    modulus grows as the pressure^{1/3}."""
+    return (mass / (1.5 * compliance * safe_pow(load, 1.0 / 3.0))) ** 1.5
+
+
+def seated_damping(mass, stiffness, loss):
+    """Tsuji coefficient c = α√(mK) (N·s/m^{5/4}) of the seated contact (``seated_contact``) whose
+    damping ratio at rest is 1/(2Q) for the quality factor ``loss`` Q: the linearised contact's
+    ratio is α/(2√1.5), so α = √1.5/Q. Its landings after a flight are as inelastic as the seated
+    bed is lossy."""
+    return math.sqrt(1.5) / loss * jnp.sqrt(mass * stiffness)

@@ -27,39 +27,56 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax._validate import PdjaxInputError, check_range
+from pdjax._smooth import softplus
+from pdjax._validate import check_range
+from pdjax.bed import granular
 from pdjax.bed.impact import resting_contact, wall_contacts
 from pdjax.bed.shear import shear_traction, stick_dissipation, stick_rate
 from pdjax.model.results import RESULTS, check, from_diffrax
 from pdjax.model.system import ModalSystem
 
 
-def _sphere_forces(sys: ModalSystem, u, v):
-    """Wall forces on the spheres at the bottom and top contacts, and their elastic parts, N."""
-    damping = sys.sphere_alpha * jnp.sqrt(sys.sphere_mass * sys.sphere_stiffness)
-    return wall_contacts(u, v, sys.sphere_gap, sys.sphere_stiffness, damping, sys.contact_smoothing)
+def _sphere_forces(sys: ModalSystem, u, v, mean_square):
+    """Wall forces on the spheres at the bottom and top contacts, and their elastic parts, N.
+
+    A granular bed element (``sys.granular``) stands on the seated columns' contact
+    (``granular.seated_contact``) damped at the micro-slip loss of its running RMS
+    acceleration √``mean_square`` (``granular.seated_loss``, ``seated_damping``), and its
+    cohesion holds it on the wall with up to m(a_lift − g) while in contact (a force of
+    position only, so counted with the elastic part)."""
+    if not sys.granular:
+        damping = sys.sphere_alpha * jnp.sqrt(sys.sphere_mass * sys.sphere_stiffness)
+        return wall_contacts(u, v, sys.sphere_gap, sys.sphere_stiffness, damping, sys.contact_smoothing)
+    loss = granular.seated_loss(jnp.sqrt(mean_square), sys.column_loss, sys.gravity)
+    damping = granular.seated_damping(sys.sphere_mass, sys.sphere_stiffness, loss)
+    fb, eb, ft, et = wall_contacts(u, v, sys.sphere_gap, sys.sphere_stiffness, damping, sys.contact_smoothing)
+    d = softplus(-u, sys.contact_smoothing)
+    hold = sys.sphere_mass * (sys.lift_threshold - sys.gravity) * d / (d + sys.contact_smoothing)
+    return fb - hold, eb - hold, ft, et
 
 
 LEDGER = ("work", "structural", "shear", "impact", "contact")
 
 
 def _split(sys: ModalSystem, y):
-    """Views of the flat state vector [q, q̇, z, ż, s, ledger] (s: the stick–slip states f/T)."""
+    """Views of the flat state vector [q, q̇, z, ż, s, p, ledger] (s: the stick–slip states f/T;
+    p: a granular bed element's running mean-square acceleration, m²/s⁴, none otherwise)."""
     n, j, k = sys.num_modes, sys.num_spheres, sys.num_stick
-    a = 2 * n + 2 * j
-    return y[:n], y[n:2 * n], y[2 * n:2 * n + j], y[2 * n + j:a], y[a:a + k], y[a + k:]
+    a, g = 2 * n + 2 * j, j if sys.granular else 0
+    return (y[:n], y[n:2 * n], y[2 * n:2 * n + j], y[2 * n + j:a], y[a:a + k], y[a + k:a + k + g],
+            y[a + k + g:])
 
 
 def _particle_forces(sys: ModalSystem, y):
     """The particles' generalised forces on the modes, the wall forces on the spheres, the
     stick–slip states' rates, and the ledger's particle terms (shear and impact dissipation,
     elastic power of the contacts and of the stick springs)."""
-    q, qd, z, zd, stick, _ = _split(sys, y)
+    q, qd, z, zd, stick, mean_square, _ = _split(sys, y)
     gamma_dot = qd @ sys.psi_shear
     slip_rate = sys.layer_spacing * gamma_dot
     u = z - q @ sys.phi_spheres
     v = zd - qd @ sys.phi_spheres
-    fb, eb, ft, et = _sphere_forces(sys, u, v)
+    fb, eb, ft, et = _sphere_forces(sys, u, v, mean_square)
     wall = fb - ft
     contact = eb @ (-v) + et @ v
     if sys.stick_length is None:
@@ -78,7 +95,7 @@ def _particle_forces(sys: ModalSystem, y):
 
 def _rhs(t, y, args):
     sys, force = args
-    q, qd, z, zd, _, _ = _split(sys, y)
+    q, qd, z, zd, _, mean_square, _ = _split(sys, y)
     f = force(t)
     # Structural (viscous equivalent of the loss factor at each mode's frequency).
     damp = 2.0 * sys.zeta * sys.omega * qd
@@ -87,8 +104,9 @@ def _rhs(t, y, args):
     modal, wall, stick_dot, (shear, impact, contact) = _particle_forces(sys, y)
     acc = acc + modal
     zdd = wall / sys.sphere_mass - sys.gravity
+    mean_square_dot = (zdd**2 - mean_square) / granular.LOSS_WINDOW_S if sys.granular else mean_square
     ledger = jnp.stack([f * (sys.phi_force @ qd), qd @ damp, shear, impact, contact])
-    return jnp.concatenate([qd, acc, zd, zdd, stick_dot, ledger])
+    return jnp.concatenate([qd, acc, zd, zdd, stick_dot, mean_square_dot, ledger])
 
 
 class Response(eqx.Module):
@@ -125,14 +143,16 @@ class Response(eqx.Module):
 
 
 def initial_state(sys: ModalSystem):
-    """Beam at rest, spheres resting on their gravity-loaded contacts, ledger empty."""
+    """Beam at rest, spheres resting on their gravity-loaded contacts, a granular bed at rest
+    (its loss at the small-strain value), ledger empty."""
     n = sys.num_modes
-    return jnp.concatenate([jnp.zeros(2 * n), -sys.static_penetration(),
-                            jnp.zeros(sys.num_spheres + sys.num_stick + len(LEDGER))])
+    states = sys.num_spheres * (2 if sys.granular else 1) + sys.num_stick + len(LEDGER)
+    return jnp.concatenate([jnp.zeros(2 * n), -sys.static_penetration(), jnp.zeros(states)])
 
 
 def default_max_steps(sys: ModalSystem, duration):
-    """Step budget: 100 steps per period of the fastest modal or contact frequency, +1000.
+    """Step budget: 100 steps per period of the fastest modal or contact frequency (300 for a
+    granular bed), +1000.
 
     Tsit5 at rtol 1e-6 takes ~20–40 per period of the highest mode; chattering contacts at
     full packing take up to twice that, so the budget leaves a margin of 1.5–5.
@@ -147,7 +167,8 @@ def default_max_steps(sys: ModalSystem, duration):
     if sys.sphere_mass.shape[0]:
         k_lin = resting_contact(sys.sphere_mass, sys.sphere_stiffness, sys.sphere_alpha, sys.gravity)[1]
         f_max = max(f_max, float(np.max(np.sqrt(np.asarray(k_lin / sys.sphere_mass)))) / (2.0 * math.pi))
-    return int(100 * float(duration) * f_max) + 1000
+    # a granular bed's landings load its contact far past its weight (Hertz stiffens as F^{1/3}) and chatter
+    return int((300 if sys.granular else 100) * float(duration) * f_max) + 1000
 
 
 class SimulationError(RuntimeError):
@@ -167,9 +188,6 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
     **Raises** a runtime error naming the fix if the step budget is exhausted or the step
     collapses.
     """
-    if sys.granular:
-        raise PdjaxInputError("simulate: a system built with a GranularClosure has no time-domain model yet "
-                              "(docs/MODEL.md §18); use the linearised route")
     duration = float(duration)
     check_range(duration, "duration", 0.0, lo_open=True, unit="s")
     check_range(sample_rate, "sample_rate", 0.0, lo_open=True, unit="Hz")
@@ -180,9 +198,9 @@ def simulate(sys: ModalSystem, force, duration, sample_rate=16384.0, rtol=1e-6, 
     y0 = initial_state(sys)
 
     def observe(t, y, args):
-        q, qd, z, zd, _, lg = _split(sys, y)
+        q, qd, z, zd, _, _, lg = _split(sys, y)
         dy = _rhs(t, y, args)
-        qdd, power = _split(sys, dy)[1], _split(sys, dy)[5]
+        qdd, power = _split(sys, dy)[1], _split(sys, dy)[6]
         u = z - q @ sys.phi_spheres
         stored = (0.5 * jnp.sum(qd**2) + 0.5 * jnp.sum(sys.omega**2 * q**2) + 0.5 * jnp.sum(sys.sphere_mass * zd**2)
                   + jnp.sum(sys.sphere_mass * sys.gravity * (u + sys.static_penetration())) + lg[4])

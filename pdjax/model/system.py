@@ -103,8 +103,10 @@ class ModalSystem(eqx.Module):
         return np.asarray(self.omega)[self.rigid_modes:self.rigid_modes + count] / (2.0 * math.pi)
 
     def static_penetration(self):
-        """Gravity penetration of each resting sphere, (m g / k)^{2/3}, m."""
-        return resting_contact(self.sphere_mass, self.sphere_stiffness, self.sphere_alpha, self.gravity)[0]
+        """Gravity penetration of each resting sphere, (m g / k)^{2/3}, m; a granular bed element
+        is also held by its cohesion: (m a_lift / k)^{2/3} (``granular.lift_threshold``)."""
+        load = self.gravity if self.lift_threshold is None else self.lift_threshold
+        return resting_contact(self.sphere_mass, self.sphere_stiffness, self.sphere_alpha, load)[0]
 
 
 def _traced(x):
@@ -232,6 +234,11 @@ def _assemble(structure, modes, holes, along_x, beds, zeta, setup, spheres_per_h
                     granular_bed.lift_threshold(bed, top, granular.cohesion, gravity),
                     jnp.full_like(w, granular_bed.stuck_bed_slip(bed, top, area, t, s, granular.softness,
                                                                  granular.cohesion, gravity)))
+            # the time-domain bed: each element one mass on a Hertz contact of the columns' compliance
+            mass = bed.bulk_density * volume / count
+            compliance = granular_bed.seated_compliance(*cols[:4])
+            sp = eqx.tree_at(lambda e: e.stiffness, sp,
+                             granular_bed.seated_contact(mass, compliance, mass * cols[4]))
         return (psi, w * s * t, jnp.full_like(w, s), phi, bed.bulk_density * volume / count, sp.gap, sp.stiffness,
                 sp.restitution, cols)
 
@@ -251,11 +258,15 @@ def _assemble(structure, modes, holes, along_x, beds, zeta, setup, spheres_per_h
         common.update(column_height=height, column_fraction=fraction, column_speed=speed, column_base=base,
                       lift_threshold=threshold, column_loss=granular.micro_slip,
                       lift_coefficient=jnp.asarray(granular_bed.LIFT_COEFFICIENT))
+        gap = jnp.ones_like(gap)  # a metre: the hole's top carries no preload and stops no flight
+        alpha = jnp.full_like(e, math.sqrt(1.5) / granular_bed.seated_loss(0.0, granular.micro_slip, gravity))
+    else:
+        alpha = jax.vmap(damping_coefficient)(e)
 
     spacing = spacing.reshape(-1)
     return ModalSystem(omega, zeta, phi_force, phi_measure, by_hole(phi), by_hole(psi), weight.reshape(-1), spacing,
                        sphere_mass=rep(mass), sphere_gap=rep(gap), sphere_stiffness=rep(stiffness),
-                       sphere_alpha=jax.vmap(damping_coefficient)(rep(e)),
+                       sphere_alpha=rep(alpha),
                        stick_length=None if stick_ratio is None else stick_ratio * spacing + stuck, **common)
 
 

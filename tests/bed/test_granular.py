@@ -156,3 +156,30 @@ def test_stuck_bed_slip_is_the_bed_shearing_under_its_friction_limit():
     assert k + 4.0 / 3.0 * g == pytest.approx(float(bed.bulk_density) * c**2, rel=1e-12)
     assert slip == pytest.approx(t * s * s / (soft**2 * g * area), rel=1e-12)
     assert slip > granular.STICK_RATIO * s  # the bed's own shear, not the contacts', sets the stick
+
+
+def test_seated_compliance_is_the_low_frequency_term_of_the_seated_mass():
+    """J = lim (M(ω)/m − 1)/ω² of ``seated_mass`` (columns on their wall contacts), against that
+    limit taken numerically at ω → 0."""
+    bed = ParticleBed(TUNGSTEN_CARBIDE, 0.3e-3, 0.9)
+    h, f = granular.columns(fill_height(0.9, HOLE_RADIUS), HOLE_RADIUS)
+    c = granular.column_speeds(bed, h, 0.3, 100.0)
+    beta = jnp.where(h > 0, 4e8, 1.0)
+    j = float(granular.seated_compliance(h, f, c, beta))
+    w = 2.0 * math.pi * 20.0
+    limit = (float(jnp.real(granular.seated_mass(w, h, f, c, 1e12, beta))) - 1.0) / w**2
+    assert limit == pytest.approx(j, rel=1e-4)
+
+
+def test_seated_contact_has_the_columns_stiffness_and_loss_at_rest():
+    """The Hertz contact of ``seated_contact`` at its static load F₀: tangent stiffness dF/dδ (a
+    central difference) = m/J, and with ``seated_damping`` at quality factor Q the linearised
+    contact's damping ratio c δ₀^{1/4}/(2√(m k)) = 1/(2Q)."""
+    m, j, load, q = 0.05, 1.0 / (2.0 * math.pi * 3000.0) ** 2, 0.05 * 40.0, 1.7
+    k = float(granular.seated_contact(m, j, load))
+    d0 = (load / k) ** (2.0 / 3.0)
+    h = 1e-4 * d0
+    tangent = k * ((d0 + h) ** 1.5 - (d0 - h) ** 1.5) / (2.0 * h)
+    assert tangent == pytest.approx(m / j, rel=1e-7)
+    c = float(granular.seated_damping(m, k, q)) * d0**0.25
+    assert c / (2.0 * math.sqrt(m * tangent)) == pytest.approx(1.0 / (2.0 * q), rel=1e-9)

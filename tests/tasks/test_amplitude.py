@@ -102,7 +102,6 @@ def test_shipped_closure_record_reproduces():
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["--closure", "granular", "--route", "frf"], ["--closure granular", "linear route only"]),
     (["--closure", "granular", "--uncalibrated"], ["--uncalibrated", "--closure contact"]),
 ])
 def test_damping_granular_bad_combinations(capsys, argv, words):

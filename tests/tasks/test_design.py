@@ -24,7 +24,7 @@ from pdjax.app.cli import main
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 from pdjax.model.system import modal_system
-from pdjax.paper.specimens import paper_beam
+from pdjax.paper.specimens import BEAM_SETUP, paper_beam
 from pdjax.tasks import design
 
 WC = design.as_material("tungsten_carbide")
@@ -329,6 +329,9 @@ def test_time_domain_check_agrees_with_the_linearised_route(spaces, objectives):
     ("structure = 'plate'\nmodes = [2, 7]", "key 'modes' = [2, 7] must be a non-empty list of mode numbers in [1, 5]"),
     ("structure = 'plate'\nholes = 3", "unknown key 'holes'"),
     ("structure = 'shell'", "key 'structure' = 'shell' is not one of ['beam', 'plate']"),
+    ("closure = 'foam'", "key 'closure' = 'foam' is not one of ['contact', 'granular']"),
+    ("force_rms_n = 0.0", "key 'force_rms_n' = 0.0 is outside the allowed range (0, 100] N"),
+    ("structure = 'plate'\nforce_rms_n = 200.0", "key 'force_rms_n' = 200.0 is outside the allowed range [-1, 100] N"),
 ])
 def test_bad_config_is_one_line_exit_2(tmp_path, capsys, text, needle):
     path = tmp_path / "bad.toml"
@@ -378,3 +381,33 @@ def test_cli_study_writes_every_output_with_constraint_margins(tmp_path, capsys,
                            if not line.startswith("#")))
     constraint_rows = [r for r in rows if r[0] == "constraint"]
     assert len(constraint_rows) == len(best["constraints"]) and all(r[6] == "True" for r in constraint_rows)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_granular_space_builds_the_granular_system_at_the_papers_level(kind):
+    """``closure = "granular"``: the space's system is ``modal_system`` with the shipped granular
+    closure (every leaf equal), at the paper's 10 N by default and at ``force_rms`` when given,
+    with the fixed point's passes; its evaluation is finite."""
+    from pdjax.bed.closure import load_granular
+    from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N
+
+    if kind == "beam":
+        space = design.beam_space(holes=2, num_modes=5, spheres_per_hole=1, shear_nodes=4, resolution_hz=2.0,
+                                  closure="granular")
+        physical = space.paper_physical(0.5, 1.0)
+        structure, beds = space.build(physical, WC)
+        ref = modal_system(structure, beds, num_modes=5, setup=BEAM_SETUP, spheres_per_hole=1, shear_nodes=4,
+                           granular=load_granular())
+    else:
+        space = design.plate_space(**{**PLATE_SMALL, "iterations": None}, closure="granular")
+        physical = space.paper_physical("full")
+        ref = None
+    assert space.force_rms == TEST_LEVEL_N and space.iterations == SETTINGS["iterations"]
+    sys = space.system(physical, WC)
+    assert sys.granular
+    if ref is not None:
+        for a, b in zip(jax.tree.leaves(sys), jax.tree.leaves(ref)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12)
+    assert np.all(np.isfinite(np.asarray(space.evaluate_physical(physical, WC).zeta)))
+    louder = design.beam_space(holes=2, num_modes=5, closure="granular", force_rms=3.0) if kind == "beam" else None
+    assert louder is None or louder.force_rms == 3.0

@@ -263,13 +263,20 @@ def collect():
     version = next((ln for ln in version if "LIGGGHTS" in ln), "LIGGGHTS-PUBLIC 3.8.0")
     dpkg = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "liggghts"], capture_output=True, text=True,
                           check=False).stdout
-    points = []
+    def key(r):
+        return tuple(r[k] for k in ("diameter_mm", "theta_nominal", "frequency_hz", "gamma", "modulus_pa", "friction",
+                                    "restitution"))
+
+    # the shipped points stay unless a run in runs/ redoes one (runs/ is not committed)
+    shipped = json.load(open(DATA))["points"] if os.path.exists(DATA) else []
+    points = {key(r): r for r in shipped}
     for name in sorted(os.listdir(RESULTS)):
         with open(os.path.join(RESULTS, name)) as f:
             r = json.load(f)
         r.setdefault("friction", FRICTION)  # runs before the --friction/--restitution options
         r.setdefault("restitution", RESTITUTION)
-        points.append(r)
+        points[key(r)] = r
+    points = list(points.values())
     data = {
         "description": "LIGGGHTS DEM reference: periodic segment of a horizontal 6 mm hole filled with WC spheres, "
                        "wall vibrated across the hole z = A sin(2 pi f t); energy dissipated per cycle per metre "

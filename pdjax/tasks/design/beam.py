@@ -42,7 +42,7 @@ from pdjax.model.system import modal_system
 from pdjax.paper.specimens import BEAM_SETUP, EMPTY_BEAM_DAMPING, paper_beam
 from pdjax.structures.beam import Beam, Section
 from pdjax.tasks.calibration import SETTINGS
-from pdjax.tasks.design.space import EPS, AbstractDesignSpace, AbstractPhysical, constraint_row
+from pdjax.tasks.design.space import EPS, AbstractDesignSpace, AbstractPhysical, closure_settings, constraint_row
 
 
 class BeamDesign(eqx.Module):
@@ -127,6 +127,7 @@ class BeamSpace(AbstractDesignSpace):
     iterations: int
     measurement: int
     bands: tuple
+    granular: tuple = ()
     mass_smoothing: float = 0.01
 
     design_class = BeamDesign
@@ -210,10 +211,12 @@ class BeamSpace(AbstractDesignSpace):
         return beam, beds
 
     def system(self, physical: BeamPhysical, material):
-        """The calibrated ``ModalSystem`` of a physical design (closure: ``calibration.load()``)."""
+        """The calibrated ``ModalSystem`` of a physical design (the contact closure of
+        ``calibration.load()``, or the space's granular closure)."""
         beam, beds = self.build(physical, material)
         return modal_system(beam, beds, num_modes=self.num_modes, setup=BEAM_SETUP,
-                            spheres_per_hole=self.spheres_per_hole, shear_nodes=self.shear_nodes)
+                            spheres_per_hole=self.spheres_per_hole, shear_nodes=self.shear_nodes,
+                            **self.closure_kwargs())
 
     def constraints(self, physical: BeamPhysical, material):
         """Every constraint with its margin: ``shared_constraints`` and the holes' walls (to
@@ -243,9 +246,10 @@ class BeamSpace(AbstractDesignSpace):
 
 def beam_space(holes=3, hole_diameter=6e-3, mass_budget_fraction=0.15, diameter_range=(0.1e-3, 0.5e-3),
                packing_min=0.5, min_fill_length=0.05, max_offset=None, num_modes=None, spheres_per_hole=None,
-               shear_nodes=24, resolution_hz=None, measurement=0):
+               shear_nodes=24, resolution_hz=None, measurement=0, closure="contact", force_rms=None):
     """The paper's steel beam (500 × 50 × 15 mm, calibrated modulus) with ``holes`` holes of
-    ``hole_diameter`` to be designed; model settings default to ``calibration.SETTINGS``.
+    ``hole_diameter`` to be designed; model settings default to ``calibration.SETTINGS``;
+    ``closure`` and ``force_rms`` (N RMS) as ``space.closure_settings``.
 
     Raises ``PdjaxInputError`` naming the parameter when the design box is empty.
     """
@@ -253,6 +257,7 @@ def beam_space(holes=3, hole_diameter=6e-3, mass_budget_fraction=0.15, diameter_
     length, width, height = float(ref.length), float(ref.section.width), float(ref.section.height)
     min_wall = 0.5e-3
     s = dict(SETTINGS)
+    granular, level, iterations = closure_settings(closure, force_rms)
     num_modes = s["num_modes"] if num_modes is None else int(num_modes)
     spheres = s["spheres_per_hole"] if spheres_per_hole is None else int(spheres_per_hole)
     resolution = s["resolution_hz"] if resolution_hz is None else float(resolution_hz)
@@ -283,9 +288,8 @@ def beam_space(holes=3, hole_diameter=6e-3, mass_budget_fraction=0.15, diameter_
     space = BeamSpace(length, width, height, min_wall, float(ref.modulus_scale), int(holes), float(hole_diameter),
                       (lo, hi), float(packing_min), float(min_fill_length), max_offset,
                       float(mass_budget_fraction) * structure_mass, structure_mass, num_modes, spheres,
-                      int(shear_nodes), float(s["force_rms_n"]), float(s["band_hz"]), resolution,
-                      int(s["iterations"]), int(measurement),
-                      (tuple(map(float, bands[0])), tuple(map(float, bands[1]))))
+                      int(shear_nodes), level, float(s["band_hz"]), resolution, iterations, int(measurement),
+                      (tuple(map(float, bands[0])), tuple(map(float, bands[1]))), granular)
     if space.free_width < 0:
         raise PdjaxInputError(f"holes = {holes} of {hole_diameter:g} m do not fit side by side in the "
                               f"{width:g} m section with {min_wall:g} m walls")

@@ -49,7 +49,8 @@ from pdjax.paper.specimens import arrangement as paper_arrangement
 from pdjax.structures.base import Modes
 from pdjax.structures.plate import RIGID_BODY_MODES, mode_coefficients
 from pdjax.tasks.calibration import SETTINGS
-from pdjax.tasks.design.space import EPS, AbstractDesignSpace, AbstractPhysical, as_material, budget_scale, fits
+from pdjax.tasks.design.space import (EPS, AbstractDesignSpace, AbstractPhysical, as_material, budget_scale,
+                                      closure_settings, fits)
 
 #: Length floor of a fill in the sphere and shear terms (not in the mass), m.
 EXTENT_FLOOR = 1e-6
@@ -158,6 +159,7 @@ class PlateSpace(AbstractDesignSpace):
     closure: tuple
     modes: PlateModes = None
     mass_iterations: int = 64
+    granular: tuple = ()
 
     design_class = PlateDesign
     physical_class = PlatePhysical
@@ -262,6 +264,9 @@ class PlateSpace(AbstractDesignSpace):
         n = self.holes_per_direction
         plate = eqx.tree_at(lambda p: (p.holes_x, p.holes_y), m.plate, (holes[:n], holes[n:]))
         beds = tuple(ParticleBed(material, physical.diameter, physical.packing[i]) for i in range(self.holes))
+        if self.granular:
+            return modal_system(plate, beds, self.num_modes, m.zeta, PLATE_SETUP, self.spheres_per_hole,
+                                shear_nodes=self.shear_nodes, modes=m.modes, **self.closure_kwargs())
         restitution, contact_modulus, pressure_scale = (jnp.asarray(v) for v in self.closure)
         return modal_system(plate, beds, self.num_modes, m.zeta, PLATE_SETUP, self.spheres_per_hole, restitution,
                             contact_modulus, pressure_scale, self.shear_nodes, modes=m.modes)
@@ -310,9 +315,11 @@ _jit_frf = eqx.filter_jit(lambda sys, freqs, force_rms, band_hz, iterations: lin
 
 def plate_space(basis_size=12, num_modes=12, spheres_per_hole=5, shear_nodes=24, resolution_hz=None,
                 iterations=None, measurement=POINT_2, diameter_range=(0.1e-3, 0.5e-3), packing_min=0.5,
-                min_fill_length=0.0, mass_budget=None):
+                min_fill_length=0.0, mass_budget=None, closure="contact", force_rms=None):
     """The paper's plate (``plate.paper_plate``, 300 × 300 × 13 mm, 4 + 4 holes of 6 mm) to be
-    filled; the closure and test level are the beam's calibration (``calibration.SETTINGS``).
+    filled; the closure and test level are the beam's calibration (``calibration.SETTINGS``), or
+    with ``closure`` = "granular" the granular closure at the paper's 10 N (``force_rms`` N RMS
+    overrides the level: ``space.closure_settings``).
 
     ``mass_budget`` kg (default: the paper's partial arrangement 2, 401.6 g);
     ``spheres_per_hole`` equivalent spheres in every hole, whatever its fill. The search bands
@@ -324,7 +331,7 @@ def plate_space(basis_size=12, num_modes=12, spheres_per_hole=5, shear_nodes=24,
     """
     s = dict(SETTINGS)
     resolution = s["resolution_hz"] if resolution_hz is None else float(resolution_hz)
-    iterations = s["iterations"] if iterations is None else int(iterations)
+    granular, level, iterations = closure_settings(closure, force_rms, iterations)
     plate = paper_plate(basis_size=basis_size)
     holes = plate.holes_x + plate.holes_y
     hole_diameter = float(holes[0].diameter)
@@ -344,7 +351,7 @@ def plate_space(basis_size=12, num_modes=12, spheres_per_hole=5, shear_nodes=24,
                               f"{basis_size**2 - RIGID_BODY_MODES - 1}] (eight modes are reported)")
     if not 1 <= int(spheres_per_hole) <= 50:
         raise PdjaxInputError(f"spheres_per_hole = {spheres_per_hole} is outside the allowed range [1, 50]")
-    closure = tuple(float(v) for v in closure_defaults(None, None, None))
+    contact = tuple(float(v) for v in closure_defaults(None, None, None))
     full = arrangement_system(plate, ParticleBed(TUNGSTEN_CARBIDE, PAPER_DIAMETER, PAPER_PACKING), "full",
                               num_modes=num_modes, spheres_per_hole=spheres_per_hole, shear_nodes=shear_nodes)
     bands = mode_bands(resonances(full, REPORTED_MODES), 0.01)
@@ -356,9 +363,10 @@ def plate_space(basis_size=12, num_modes=12, spheres_per_hole=5, shear_nodes=24,
         rho * math.pi * float(h.radius) ** 2 * float(h.length) for h in holes)
     space = PlateSpace(length, hole_diameter, tuple(float(h.lateral) for h in holes), (lo, hi),
                        float(packing_min), float(min_fill_length), 0.0, structure_mass, int(basis_size),
-                       int(num_modes), int(spheres_per_hole), int(shear_nodes), float(s["force_rms_n"]),
+                       int(num_modes), int(spheres_per_hole), int(shear_nodes), level,
                        float(s["band_hz"]), resolution, iterations, int(measurement),
-                       (tuple(map(float, bands[0])), tuple(map(float, bands[1]))), top, closure, modes)
+                       (tuple(map(float, bands[0])), tuple(map(float, bands[1]))), top, contact, modes,
+                       granular=granular)
     budget = float(space.paper_mass("partial")) if mass_budget is None else float(mass_budget)
     if not budget > 0.0:
         raise PdjaxInputError(f"mass_budget = {budget:g} kg is outside the allowed range (0, inf) kg")

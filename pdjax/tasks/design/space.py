@@ -21,7 +21,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax._validate import PdjaxInputError
+from pdjax._validate import PdjaxInputError, check_range
+from pdjax.bed.closure import GRANULAR_NAMES, GranularClosure, load_granular
 from pdjax.bed.material import DIAMETER_RANGE, PARTICLE_MATERIALS, Material
 from pdjax.model.frf import half_power_fit
 from pdjax.model.linear import linear_frf
@@ -101,6 +102,26 @@ class AbstractPhysical(eqx.Module):
         return cls(*(jnp.asarray(values[k], jnp.float64) for k in cls.FIELDS))
 
 
+def closure_settings(closure="contact", force_rms=None, iterations=None):
+    """``(granular, force_rms, iterations)`` of a design space on ``closure``: "contact" (the
+    calibrated closure of docs/MODEL.md §13, at its 0.5 N by default, ``calibration.SETTINGS``)
+    or "granular" (§18: the shipped fit, at the paper's 10 N by default, ``closure_fit.SETTINGS``'s
+    fixed-point passes); ``force_rms`` N RMS overrides the level. ``granular`` is () or the
+    closure's parameters."""
+    from pdjax.tasks import calibration, closure_fit
+
+    if closure == "contact":
+        granular, level, passes = (), calibration.SETTINGS["force_rms_n"], calibration.SETTINGS["iterations"]
+    elif closure == "granular":
+        fit = load_granular()
+        granular = tuple(float(getattr(fit, n)) for n in GRANULAR_NAMES)
+        level, passes = closure_fit.TEST_LEVEL_N, closure_fit.SETTINGS["iterations"]
+    else:
+        raise PdjaxInputError(f"closure = {closure!r} is not one of 'contact', 'granular'")
+    level = float(check_range(level if force_rms is None else force_rms, "force_rms", 0.0, lo_open=True, unit="N"))
+    return granular, level, passes if iterations is None else int(iterations)
+
+
 class AbstractDesignSpace(eqx.Module):
     """The fixed part of a design study (static SI values) and the maps an optimiser uses.
 
@@ -135,6 +156,9 @@ class AbstractDesignSpace(eqx.Module):
     iterations: eqx.AbstractVar[int]
     measurement: eqx.AbstractVar[int]
     bands: eqx.AbstractVar[tuple]
+    #: The granular closure's parameters (``GranularClosure`` field order) or () for the contact
+    #: closure (docs/MODEL.md §13, §18); a tuple, so the space stays hashable.
+    granular: eqx.AbstractVar[tuple]
 
     # ------------------------------------------------------------------ what a space defines
 
@@ -169,6 +193,10 @@ class AbstractDesignSpace(eqx.Module):
         """Every constraint with its margin (≥ 0 when satisfied): ``constraint_row`` dicts."""
 
     # ------------------------------------------------------------------ common to every space
+
+    def closure_kwargs(self):
+        """``modal_system`` keywords of the space's closure: ``granular`` for the granular one."""
+        return {"granular": GranularClosure(*self.granular)} if self.granular else {}
 
     def starts(self, count, seed, scale=1.0):
         """``count`` starting designs: the centre of the box, then seeded random ones."""
@@ -224,4 +252,4 @@ class AbstractDesignSpace(eqx.Module):
 
 
 __all__ = ["EPS", "TRACED_MODES", "AbstractDesignSpace", "AbstractPhysical", "as_material", "budget_scale",
-           "constraint_row", "fits"]
+           "closure_settings", "constraint_row", "fits"]
