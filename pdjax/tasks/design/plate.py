@@ -49,8 +49,15 @@ from pdjax.paper.specimens import arrangement as paper_arrangement
 from pdjax.structures.base import Modes
 from pdjax.structures.plate import RIGID_BODY_MODES, mode_coefficients
 from pdjax.tasks.calibration import SETTINGS
-from pdjax.tasks.design.space import (EPS, AbstractDesignSpace, AbstractPhysical, as_material, budget_scale,
-                                      closure_settings, fits)
+from pdjax.tasks.design.space import (
+    EPS,
+    AbstractDesignSpace,
+    AbstractPhysical,
+    as_material,
+    budget_scale,
+    closure_settings,
+    fits,
+)
 
 #: Length floor of a fill in the sphere and shear terms (not in the mass), m.
 EXTENT_FLOOR = 1e-6
