@@ -725,10 +725,9 @@ def main(argv=None):
 
 def _first_meaningful_line(text):
     """The line of an error that says what is wrong (equinox wraps its message in stack text)."""
-    for line in text.splitlines():
-        line = line.strip()
-        if line.startswith("equinox.EquinoxRuntimeError:"):
-            return line.split(":", 1)[1].strip()
+    for line in text.splitlines():  # "equinox.EquinoxRuntimeError: …" (filter_jit), "_EquinoxRuntimeError: …" (jit)
+        if "EquinoxRuntimeError:" in line:
+            return line.split("EquinoxRuntimeError:", 1)[1].strip()
     return text.splitlines()[0]
 
 

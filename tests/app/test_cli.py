@@ -338,3 +338,20 @@ def test_cli_runs_with_traced_checks_nan_only_while_the_cache_is_on(capsys, monk
     finally:
         jax.config.update("jax_enable_compilation_cache", before)
     assert seen == ["nan", "default"] and traced_checks() == "default"
+
+
+@pytest.mark.parametrize("jit", ["jax", "equinox"])
+def test_a_traced_check_fails_with_its_own_one_line_message(jit):
+    """A traced check that fails in a host callback (``--no-cache``: equinox's ``error_if``) comes
+    out as its own message, not as XLA's "INTERNAL: CpuCallback error" wrapper, under ``jax.jit``
+    and ``equinox.filter_jit`` alike."""
+    import equinox as eqx
+    import jax
+
+    from pdjax.app.cli import _first_meaningful_line
+
+    wrap = jax.jit if jit == "jax" else eqx.filter_jit
+    check = wrap(lambda x: eqx.error_if(x, x > 0, "the fixed point did not converge"))
+    with pytest.raises(Exception) as info:
+        jax.block_until_ready(check(1.0))
+    assert _first_meaningful_line(str(info.value)) == "the fixed point did not converge"
