@@ -35,7 +35,7 @@ import numpy as np
 from pdjax._smooth import safe_pow
 from pdjax.bed.impact import effective_modulus
 from pdjax.bed.material import Material
-from pdjax.bed.packing import ParticleBed
+from pdjax.bed.packing import ParticleBed, fill_height
 from pdjax.bed.pressure import GRAVITY
 
 #: Coordination number of a random loose packing at low confinement (Mavko, Mukerji &
@@ -270,3 +270,36 @@ def seated_damping(mass, stiffness, loss):
     ratio is α/(2√1.5), so α = √1.5/Q. Its landings after a flight are as inelastic as the seated
     bed is lossy."""
     return math.sqrt(1.5) / loss * jnp.sqrt(mass * stiffness)
+
+
+def harmonic_response(bed: ParticleBed, wall: Material, radius, mass, gamma, frequency, softness=1.0,
+                      wall_softness=1.0, cohesion=0.0, micro_slip=1.0, lift=LIFT_COEFFICIENT, gravity=GRAVITY,
+                      passes=50):
+    """The closure's bed of ``mass`` (kg) in a horizontal hole of ``radius`` (m), its wall moved
+    harmonically at peak acceleration Γg (``gamma``) and ``frequency`` (Hz), as the DEM reference
+    drives it: **returns** ``(energy, in_phase_mass, ratio)``, the energy dissipated per cycle
+    (J), the in-phase effective mass (kg) and M(ω)/m of the seated columns (complex).
+
+    Seated for the part 1 − χ_h of the cycle (χ_h = acos(1/Γ)/π): the columns of
+    ``seated_mass`` (wave speed × ``softness``, wall contacts × ``wall_softness``) dissipate
+    −π m Im S (ωA)² at the loss Q of ``seated_loss`` at their own RMS acceleration Γg|S|/√2
+    (``passes`` of a fixed point) and carry the in-phase mass m Re S; lifted, the momentum sink
+    ``harmonic_lift_dissipation`` and no in-phase mass."""
+    w = 2.0 * math.pi * frequency
+    top = fill_height(bed.packing, radius)
+    heights, fractions = columns(top, radius)
+    speeds = column_speeds(bed, heights, softness, cohesion, gravity)
+    base = wall_layer_stiffness(bed, wall, heights, cohesion, wall_softness, gravity)
+
+    def ratio(loss):
+        return seated_mass(w, heights, fractions, speeds, loss, base)
+
+    loss = seated_loss(0.0, micro_slip, gravity)
+    for _ in range(passes):
+        loss = seated_loss(gamma * gravity * jnp.abs(ratio(loss)) / math.sqrt(2.0), micro_slip, gravity)
+    s = ratio(loss)
+    chi = jnp.arccos(1.0 / jnp.maximum(gamma, 1.0)) / math.pi
+    amplitude = gamma * gravity / w**2
+    seated = -math.pi * mass * jnp.imag(s) * (w * amplitude) ** 2
+    return ((1.0 - chi) * seated + harmonic_lift_dissipation(mass, gamma, frequency, lift, gravity),
+            (1.0 - chi) * mass * jnp.real(s), s)

@@ -15,7 +15,9 @@ the state of a stick–slip element per node (``shear.stick_rate``), integrated 
 motion. The support reaction of the suspension balances the spheres' static weight. Five
 energy states are integrated with the motion: work input, structural, shear and impact
 dissipation, and elastic energy (contacts, stick springs), so the ledger closes to
-integration accuracy.
+integration accuracy. Under the granular closure (``sys.granular``) each sphere is a bed
+element on the seated columns' contact, held by its cohesion and damped at the micro-slip loss
+of its running mean-square acceleration, one more state per element (``_sphere_forces``).
 """
 
 import math

@@ -153,7 +153,8 @@ def modal_system(structure: AbstractStructure, beds: ParticleBed | tuple | None 
     spacing; ``shear.stick_rate``, docs/MODEL.md §13), default None: pure Coulomb sliding;
     ``modes`` the structure's ``modes(num_modes)`` when already computed (design studies
     reuse them); ``granular`` a ``GranularClosure``: the beds as seated columns that lift off
-    (``pdjax.bed.granular``, docs/MODEL.md §18) on the linearised route, the shear at the
+    (``pdjax.bed.granular``, docs/MODEL.md §18; in the time domain each sphere is a bed element on
+    the columns' contact, ``granular.seated_contact``, with no top contact), the shear at the
     gravity pressure (``pressure_scale`` 1 unless given) with the layers' Mindlin stick
     (``stick_ratio`` ``granular.STICK_RATIO`` unless given).
     **Raises** ``PdjaxInputError`` for a point off the structure, a bed that

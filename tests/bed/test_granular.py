@@ -183,3 +183,20 @@ def test_seated_contact_has_the_columns_stiffness_and_loss_at_rest():
     assert tangent == pytest.approx(m / j, rel=1e-7)
     c = float(granular.seated_damping(m, k, q)) * d0**0.25
     assert c / (2.0 * math.sqrt(m * tangent)) == pytest.approx(1.0 / (2.0 * q), rel=1e-9)
+
+
+def test_harmonic_response_limits():
+    """A stiff bed (softness 1e3) below lift-off follows the wall: in-phase mass m, no loss; past
+    Γ = 1 it dissipates the momentum sink of ``harmonic_lift_dissipation`` on top, its in-phase
+    mass the seated share (1 − χ_h) m."""
+    from pdjax.bed.material import STEEL
+
+    bed, m = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), 0.25
+    energy, mass, ratio = granular.harmonic_response(bed, STEEL, HOLE_RADIUS, m, 0.5, 1792.0, softness=1e3,
+                                                     wall_softness=1e3)
+    assert abs(complex(ratio) - 1.0) < 1e-3 and float(mass) == pytest.approx(m, rel=1e-3)
+    assert 0.0 <= float(energy) < 1e-6 * m * (0.5 * GRAVITY / (2 * math.pi * 1792.0)) ** 2
+    energy, mass, _ = granular.harmonic_response(bed, STEEL, HOLE_RADIUS, m, 4.0, 1792.0, softness=1e3,
+                                                 wall_softness=1e3)
+    assert float(energy) == pytest.approx(float(granular.harmonic_lift_dissipation(m, 4.0, 1792.0)), rel=1e-3)
+    assert float(mass) == pytest.approx((1.0 - math.acos(0.25) / math.pi) * m, rel=1e-3)

@@ -18,7 +18,6 @@ unshipped results in validation/dem/runs/).
 import argparse
 import glob
 import json
-import math
 import os
 
 import numpy as np
@@ -26,30 +25,21 @@ import numpy as np
 from pdjax.bed import granular
 from pdjax.bed.closure import load_granular
 from pdjax.bed.material import TUNGSTEN_CARBIDE, Material
-from pdjax.bed.packing import ParticleBed, fill_height
-from pdjax.bed.pressure import GRAVITY
+from pdjax.bed.packing import ParticleBed
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DATA = os.path.join(HERE, "..", "..", "pdjax", "data", "dem_segment.json")
 
 
 def closure_response(point, micro_slip, radius=3e-3):
-    """(energy per cycle J/m, in-phase mass kg/m, |S|) of the closure at a DEM ``point``."""
+    """(energy per cycle J/m, in-phase mass kg/m, |S|) of the closure at a DEM ``point``
+    (``granular.harmonic_response`` with the run's modulus, smooth walls of it, no cohesion)."""
     material = Material(TUNGSTEN_CARBIDE.density, point["modulus_pa"], 0.25, TUNGSTEN_CARBIDE.friction_diameters,
                         TUNGSTEN_CARBIDE.friction_coefficients)
     bed = ParticleBed(material, point["diameter_mm"] * 1e-3, point["theta"])
-    h, f = granular.columns(fill_height(bed.packing, radius), radius)
-    speed = granular.column_speeds(bed, h, 1.0, 0.0)
-    base = granular.wall_layer_stiffness(bed, material, h, 0.0, 1.0)
-    w, gamma, m = 2.0 * math.pi * point["frequency_hz"], point["gamma"], point["bed_mass_per_m"]
-    amplitude = gamma * GRAVITY / w**2
-    loss = granular.seated_loss(0.0, micro_slip)
-    for _ in range(50):  # Q at the seated bed's own RMS acceleration
-        s = complex(granular.seated_mass(w, h, f, speed, loss, base))
-        loss = granular.seated_loss(gamma * GRAVITY * abs(s) / math.sqrt(2.0), micro_slip)
-    chi = math.acos(min(1.0, 1.0 / max(gamma, 1.0))) / math.pi
-    lifted = float(granular.harmonic_lift_dissipation(m, gamma, point["frequency_hz"]))
-    return (1.0 - chi) * (-math.pi * m * s.imag * (w * amplitude) ** 2) + lifted, (1.0 - chi) * m * s.real, abs(s)
+    energy, mass, ratio = granular.harmonic_response(bed, material, radius, point["bed_mass_per_m"], point["gamma"],
+                                                     point["frequency_hz"], micro_slip=micro_slip)
+    return float(energy), float(mass), abs(complex(ratio))
 
 
 def main():
@@ -67,9 +57,10 @@ def main():
     for p in base:
         energy, mass, size = closure_response(p, eta)
         ratios.append(energy / p["dissipation_wall_force"])
-        print(f"{p['modulus_pa'] / 1e9:7.0f}  {p['diameter_mm']:6.1f}  {p['theta_nominal']:3.1f}  {p['frequency_hz']:6.0f}"
-              f"  {p['gamma']:5.1f}  {ratios[-1]:10.2f}          {p['effective_mass_per_m'] / p['bed_mass_per_m']:7.3f}"
-              f"  {mass / p['bed_mass_per_m']:6.3f}  {size:5.2f}")
+        m = p["bed_mass_per_m"]
+        print(f"{p['modulus_pa'] / 1e9:7.0f}  {p['diameter_mm']:6.1f}  {p['theta_nominal']:3.1f}  "
+              f"{p['frequency_hz']:6.0f}  {p['gamma']:5.1f}  {ratios[-1]:10.2f}          "
+              f"{p['effective_mass_per_m'] / m:7.3f}  {mass / m:6.3f}  {size:5.2f}")
     r = np.array(ratios)
     print(f"energy within x1.5 of the DEM on {np.mean((r > 1 / 1.5) & (r < 1.5)):.0%} of {r.size} points "
           f"(geometric mean model/DEM {np.exp(np.mean(np.log(r))):.2f})")
