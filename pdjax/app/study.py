@@ -610,7 +610,7 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         **io.provenance(config),
         **({} if study.name == "beam" else {"structure": study.name}),
         "objective": study.objective_record(config, space, sense),
-        "route": study.route,
+        "route": f"{study.route}; closure: {config['closure']} at {space.force_rms:g} N RMS",
         "problem": study.problem_record(space, refs),
         "optimum": best,
         "all_constraints_satisfied": all(c["satisfied"] for c in best["constraints"]),
