@@ -200,3 +200,23 @@ def test_harmonic_response_limits():
                                                  wall_softness=1e3)
     assert float(energy) == pytest.approx(float(granular.harmonic_lift_dissipation(m, 4.0, 1792.0)), rel=1e-3)
     assert float(mass) == pytest.approx((1.0 - math.acos(0.25) / math.pi) * m, rel=1e-3)
+
+
+def test_seated_stiff_bed_is_an_effective_medium_column_like_the_dem():
+    """Every DEM point at 200 GPa or more (WC's real modulus: 600 GPa) with Γ ≤ 1, where the bed
+    stays seated: its in-phase effective mass against the columns of ``harmonic_response`` at
+    the run's modulus (softness 1, smooth walls of the same material, no cohesion) within 15 %.
+    Nothing fitted: Hertz–Mindlin effective-medium theory against particle-by-particle DEM."""
+    from pdjax.bed.material import Material
+
+    points = json.loads((ROOT / "pdjax/data/dem_segment.json").read_text())["points"]
+    seated = [p for p in points if p["modulus_pa"] >= 2e11 and p["gamma"] <= 1.0 and p["friction"] == 0.4
+              and p["restitution"] == 0.6]
+    assert len(seated) >= 3
+    for p in seated:
+        material = Material(TUNGSTEN_CARBIDE.density, p["modulus_pa"], 0.25, TUNGSTEN_CARBIDE.friction_diameters,
+                            TUNGSTEN_CARBIDE.friction_coefficients)
+        bed = ParticleBed(material, p["diameter_mm"] * 1e-3, p["theta"])
+        mass = float(granular.harmonic_response(bed, material, HOLE_RADIUS, p["bed_mass_per_m"], p["gamma"],
+                                                p["frequency_hz"])[1])
+        assert mass / p["effective_mass_per_m"] == pytest.approx(1.0, abs=0.15), p
