@@ -203,16 +203,17 @@ def test_harmonic_response_limits():
 
 
 def test_seated_stiff_bed_is_an_effective_medium_column_like_the_dem():
-    """Every DEM point at 200 GPa or more (WC's real modulus: 600 GPa) with Γ ≤ 1, where the bed
-    stays seated: its in-phase effective mass against the columns of ``harmonic_response`` at
-    the run's modulus (softness 1, smooth walls of the same material, no cohesion) within 15 %.
-    Nothing fitted: Hertz–Mindlin effective-medium theory against particle-by-particle DEM."""
+    """Every DEM point at 200 GPa or more (WC's real modulus: 600 GPa) with Γ ≤ 0.5, where the bed
+    stays seated (at Γ = 1 its top already loosens: the DEM's in-phase mass halves at 4425 Hz):
+    its in-phase effective mass against the columns of ``harmonic_response`` at the run's
+    modulus (softness 1, smooth walls of the same material, no cohesion) within 15 %. Nothing
+    fitted: Hertz–Mindlin effective-medium theory against particle-by-particle DEM."""
     from pdjax.bed.material import Material
 
     points = json.loads((ROOT / "pdjax/data/dem_segment.json").read_text())["points"]
-    seated = [p for p in points if p["modulus_pa"] >= 2e11 and p["gamma"] <= 1.0 and p["friction"] == 0.4
+    seated = [p for p in points if p["modulus_pa"] >= 2e11 and p["gamma"] <= 0.5 and p["friction"] == 0.4
               and p["restitution"] == 0.6]
-    assert len(seated) >= 3
+    assert len(seated) >= 2
     for p in seated:
         material = Material(TUNGSTEN_CARBIDE.density, p["modulus_pa"], 0.25, TUNGSTEN_CARBIDE.friction_diameters,
                             TUNGSTEN_CARBIDE.friction_coefficients)
