@@ -409,7 +409,7 @@ class BeamStudy:
                 "diameter_range_m": list(space.diameter_range), "packing_min": space.packing_min,
                 "min_fill_length_m": space.min_fill_length, "max_offset_m": space.max_offset,
                 "hole_diameter_m": space.hole_diameter, "holes": space.holes,
-                "closure": "granular" if space.granular else "contact", "force_rms_n": space.force_rms}
+                "closure": space.closure_name, "force_rms_n": space.force_rms}
 
     write_csv = staticmethod(_beam_csv)
     plots = staticmethod(_beam_plots)
@@ -524,7 +524,7 @@ class PlateStudy:
                 "bands_hz": [list(space.bands[0]), list(space.bands[1])],
                 "lines_hz": [float(space.freqs[0]), float(space.freqs[-1]), space.resolution_hz],
                 "spheres_per_hole": space.spheres_per_hole, "num_modes": space.num_modes,
-                "basis_size": space.basis_size, "closure": "granular" if space.granular else "contact",
+                "basis_size": space.basis_size, "closure": space.closure_name,
                 "force_rms_n": space.force_rms}
 
     write_csv = staticmethod(_plate_csv)
@@ -610,7 +610,7 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
         **io.provenance(config),
         **({} if study.name == "beam" else {"structure": study.name}),
         "objective": study.objective_record(config, space, sense),
-        "route": f"{study.route}; closure: {config['closure']} at {space.force_rms:g} N RMS",
+        "route": f"{study.route}; closure: {space.closure_name} at {space.force_rms:g} N RMS",
         "problem": study.problem_record(space, refs),
         "optimum": best,
         "all_constraints_satisfied": all(c["satisfied"] for c in best["constraints"]),

@@ -271,12 +271,11 @@ class PlateSpace(AbstractDesignSpace):
         n = self.holes_per_direction
         plate = eqx.tree_at(lambda p: (p.holes_x, p.holes_y), m.plate, (holes[:n], holes[n:]))
         beds = tuple(ParticleBed(material, physical.diameter, physical.packing[i]) for i in range(self.holes))
-        if self.granular:
-            return modal_system(plate, beds, self.num_modes, m.zeta, PLATE_SETUP, self.spheres_per_hole,
-                                shear_nodes=self.shear_nodes, modes=m.modes, **self.closure_kwargs())
-        restitution, contact_modulus, pressure_scale = (jnp.asarray(v) for v in self.closure)
-        return modal_system(plate, beds, self.num_modes, m.zeta, PLATE_SETUP, self.spheres_per_hole, restitution,
-                            contact_modulus, pressure_scale, self.shear_nodes, modes=m.modes)
+        # the granular closure, or the contact closure's (restitution, contact modulus, pressure scale)
+        closure = self.closure_kwargs() or dict(zip(("restitution", "contact_modulus", "pressure_scale"),
+                                                    (jnp.asarray(v) for v in self.closure)))
+        return modal_system(plate, beds, self.num_modes, m.zeta, PLATE_SETUP, self.spheres_per_hole,
+                            shear_nodes=self.shear_nodes, modes=m.modes, **closure)
 
     def constraints(self, physical: PlatePhysical, material):
         """Every constraint with its margin: the shared rows, holes named x0…x3, y0…y3."""

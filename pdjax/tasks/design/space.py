@@ -194,6 +194,11 @@ class AbstractDesignSpace(eqx.Module):
 
     # ------------------------------------------------------------------ common to every space
 
+    @property
+    def closure_name(self):
+        """"granular" or "contact": the space's closure, as the study configuration names it."""
+        return "granular" if self.granular else "contact"
+
     def closure_kwargs(self):
         """``modal_system`` keywords of the space's closure: ``granular`` for the granular one."""
         return {"granular": GranularClosure(*self.granular)} if self.granular else {}
