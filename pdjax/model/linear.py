@@ -208,16 +208,23 @@ def _seated(sys, w, loss):
                                 loss[None, :, None], sys.column_base[None])
 
 
-def bed_statistics(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=1024):
-    """The granular closure's converged state at each bed element (spheres order), over the whole
-    force band: ``"wall_acceleration"`` and ``"bed_acceleration"`` RMS (m/s²; the seated bed's,
-    which decides lift-off), ``"lifted"`` χ, ``"coupling"`` the lifted bed's dashpot (N·s/m)."""
+def granular_response(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=1024):
+    """The accelerance of ``linear_frf`` (points, lines) and the granular closure's converged state
+    at each bed element (spheres order), over the whole force band, from one fixed point:
+    ``"wall_acceleration"`` and ``"bed_acceleration"`` RMS (m/s²; the seated bed's, which
+    decides lift-off), ``"lifted"`` χ, ``"coupling"`` the lifted bed's dashpot (N·s/m),
+    ``"loss"`` the seated columns' Q."""
     if not sys.granular:
-        raise ValueError("bed_statistics needs a system built with a GranularClosure")
-    _, _, (_, lifted, coupling, sigma_bed, sigma_wall, loss), _ = modal_response(sys, freqs, force_rms, band_hz,
-                                                                                  iterations)
-    return {"wall_acceleration": sigma_wall, "bed_acceleration": sigma_bed, "lifted": lifted, "coupling": coupling,
-            "loss": loss}
+        raise ValueError("granular_response needs a system built with a GranularClosure")
+    w, xq, (_, lifted, coupling, sigma_bed, sigma_wall, loss), _ = modal_response(sys, freqs, force_rms, band_hz,
+                                                                                   iterations)
+    return _accelerance(sys, w, xq), {"wall_acceleration": sigma_wall, "bed_acceleration": sigma_bed,
+                                      "lifted": lifted, "coupling": coupling, "loss": loss}
+
+
+def bed_statistics(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=1024):
+    """The converged state of ``granular_response`` alone."""
+    return granular_response(sys, freqs, force_rms, band_hz, iterations)[1]
 
 
 def statistics_lines(w, band_hz):

@@ -46,7 +46,9 @@ class Damping(eqx.Module):
         return (self.frequency_hz, self.zeta)[index]
 
 
-def _fit(freqs, frf, bands, extract=half_power_fit):
+def fit_bands(freqs, frf, bands, extract=half_power_fit):
+    """Resonance frequency and ζ of each mode, each fitted (``extract``, default the half-power
+    least-squares fit) to ``frf`` on ``freqs`` in its search band of ``bands`` = (lows, highs)."""
     results = [extract(freqs, frf, a, b) for a, b in zip(*bands)]
     return jnp.stack([r[0] for r in results]), jnp.stack([r[1] for r in results])
 
@@ -74,7 +76,7 @@ def linear_damping(sys: ModalSystem, modes=5, resolution_hz=0.5, measurement=0, 
     bands = mode_bands(sys.elastic_frequencies_hz(modes)) if bands is None else bands
     freqs = lines(bands, resolution_hz)
     frf = linear_frf(sys, freqs, **kwargs)[measurement]
-    return Damping(*_fit(freqs, frf, bands), freqs, frf, route="linear")
+    return Damping(*fit_bands(freqs, frf, bands), freqs, frf, route="linear")
 
 
 def frf_damping(sys: ModalSystem, modes=5, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, resolution_hz=1.0,
@@ -113,5 +115,5 @@ def frf_damping(sys: ModalSystem, modes=5, force_rms=TEST_FORCE_RMS, band_hz=TES
                              sample_rate, seg, overlap=0.0 if periodic else 0.5,
                              window="boxcar" if periodic else "hann")
     bands = mode_bands(sys.elastic_frequencies_hz(modes)) if bands is None else bands
-    f, zeta = _fit(freqs, h, bands, half_power_fit if peak == "fit" else half_power)
+    f, zeta = fit_bands(freqs, h, bands, half_power_fit if peak == "fit" else half_power)
     return Damping(f, zeta, freqs, h, coh, response, route=f"frf-{method}-{peak}")

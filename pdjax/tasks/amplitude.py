@@ -8,7 +8,7 @@ momentum sink takes over (docs/MODEL.md §18).
 """
 
 
-import jax
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -19,8 +19,8 @@ from pdjax.bed.material import PARTICLE_MATERIALS
 from pdjax.bed.packing import ParticleBed
 from pdjax.bed.pressure import GRAVITY
 from pdjax.model.bands import lines, search_bands
-from pdjax.model.linear import bed_statistics
-from pdjax.model.response import linear_damping
+from pdjax.model.linear import granular_response
+from pdjax.model.response import fit_bands
 from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, specimen_kwargs
 
 #: Default levels: random force RMS over 0–6.4 kHz, N (8 log-spaced over 0.1–30 N).
@@ -32,6 +32,18 @@ def _system(structure, bed, closure):
     protocol = paper.PROTOCOLS[structure]
     num_modes = SETTINGS["num_modes"] if structure == "beam" else protocol.model_modes
     return paper.specimen_system(structure, bed, num_modes, **specimen_kwargs(structure, num_modes, closure)), protocol
+
+
+@eqx.filter_jit
+def _level(sys, bands, point, force):
+    """ζ and frequency of the modes in ``bands`` at measurement ``point`` and the bed's
+    mass-averaged Γ_rms (g) and χ, at ``force`` N RMS: one fixed point, compiled once per
+    system shape and bands."""
+    freqs = lines(bands, SETTINGS["resolution_hz"])
+    frf, stats = granular_response(sys, freqs, force, SETTINGS["band_hz"], SETTINGS["iterations"])
+    frequency, zeta = fit_bands(freqs, frf[point], bands)
+    share = sys.sphere_mass / jnp.sum(sys.sphere_mass)
+    return (frequency, zeta, jnp.sum(share * stats["wall_acceleration"]) / GRAVITY, jnp.sum(share * stats["lifted"]))
 
 
 def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS,
@@ -49,22 +61,10 @@ def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS
     bed = ParticleBed(PARTICLE_MATERIALS[material], diameter_mm * 1e-3, packing)
     sys, protocol = _system(structure, bed, closure)
     bands = search_bands(sys, protocol.reported_modes, protocol.band_rule)
-    point = protocol.default_point - 1
-    freqs = lines(bands, SETTINGS["resolution_hz"])
-
-    @jax.jit
-    def at(force):
-        d = linear_damping(sys, modes=protocol.reported_modes, bands=bands, measurement=point,
-                           resolution_hz=SETTINGS["resolution_hz"], iterations=SETTINGS["iterations"],
-                           force_rms=force, band_hz=SETTINGS["band_hz"])
-        stats = bed_statistics(sys, freqs, force, SETTINGS["band_hz"], SETTINGS["iterations"])
-        share = sys.sphere_mass / jnp.sum(sys.sphere_mass)
-        return (d.frequency_hz, d.zeta, jnp.sum(share * stats["wall_acceleration"]) / GRAVITY,
-                jnp.sum(share * stats["lifted"]))
-
     rows = []
     for i, force in enumerate(levels):
-        rows.append([np.asarray(a) for a in at(jnp.asarray(force, jnp.float64))])
+        rows.append([np.asarray(a) for a in _level(sys, bands, protocol.default_point - 1,
+                                                   jnp.asarray(force, jnp.float64))])
         if progress is not None:
             progress(i + 1, len(levels), force)
     f = np.array([r[0] for r in rows])

@@ -45,15 +45,24 @@ def test_massless_bed_gives_host_damping(beam, monkeypatch):
         assert m["zeta"] == pytest.approx([host_damping()[k]] * 2, rel=0.03)
 
 
-def test_command_writes_json_and_figure(tmp_path, capsys):
+def test_default_levels_span_the_range_log_spaced():
+    levels = np.asarray(amplitude.DEFAULT_LEVELS)
+    assert len(levels) >= 8 and levels[0] == pytest.approx(0.1) and levels[-1] == pytest.approx(30.0)
+    np.testing.assert_allclose(np.diff(np.log(levels)), np.log(300.0) / (len(levels) - 1), rtol=1e-12)
+
+
+def test_command_writes_json_and_figure(curve, tmp_path, capsys):
     out = tmp_path / "amp"
-    assert cli.main(["amplitude", "--diameter-mm", "0.1", "--packing", "0.5", "--levels", "0.1,10",
+    # the fixture's bed: its compiled level is reused
+    assert cli.main(["amplitude", "--diameter-mm", "0.5", "--packing", "1", "--levels", "0.1,10",
                      "--out", str(out), "--json", "--quiet"]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert set(printed) >= {"structure", "diameter_mm", "packing", "force_rms_n", "modes"}
     assert printed["force_rms_n"] == [0.1, 10.0]
     assert [m["mode"] for m in printed["modes"]] == [1, 2, 3, 4, 5]
     assert all(len(m["zeta"]) == len(m["frequency_hz"]) == 2 for m in printed["modes"])
+    for m, ref in zip(printed["modes"], curve["modes"]):  # the library's values at the same levels
+        assert m["zeta"] == pytest.approx([ref["zeta"][0], ref["zeta"][2]], rel=1e-9)
     assert json.loads((out / "amplitude.json").read_text()) == printed
     assert (out / "amplitude.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
