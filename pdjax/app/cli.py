@@ -403,7 +403,8 @@ def _amplitude(args):
     print(f"{'force N':>9} {'Γrms g':>7} {'χ':>6} " + " ".join(f"{'ζ' + str(m['mode']):>8}" for m in result["modes"]))
     for i, force in enumerate(result["force_rms_n"]):
         print(f"{force:9.3g} {result['gamma_rms'][i]:7.2f} {result['lifted_fraction'][i]:6.3f} "
-              + " ".join(f"{m['zeta'][i]:8.4f}" for m in result["modes"]))
+              + " ".join("merged".rjust(8) if m["zeta"][i] is None else f"{m['zeta'][i]:8.4f}"
+                         for m in result["modes"]))
     print(f"wrote {args.out}/amplitude.json and amplitude.png")
 
 

@@ -49,7 +49,9 @@ def _level(sys, bands, point, force):
 def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS,
            closure: GranularClosure | None = None, material="tungsten_carbide", progress=None):
     """ζ and resonance frequency of each reported mode at each level (N RMS), and the bed's
-    mass-averaged Γ_rms and χ. **Returns** the ``pdjax amplitude`` JSON object."""
+    mass-averaged Γ_rms and χ. **Returns** the ``pdjax amplitude`` JSON object: a mode whose peak
+    merges into the bed's own resonance at a level (no resonance of its own in its band, see
+    ``frf.half_power_fit``) has ``null`` frequency and ζ there, as in ``pdjax damping``."""
     if structure not in paper.PROTOCOLS:
         raise PdjaxInputError(f"structure = {structure!r} is not one of {', '.join(map(repr, paper.SPECIMENS))}")
     if material not in PARTICLE_MATERIALS:
@@ -72,10 +74,14 @@ def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS
     return {"structure": structure, "diameter_mm": float(diameter_mm), "packing": float(packing), "material": material,
             "force_rms_n": levels,
             "gamma_rms": [float(r[2]) for r in rows], "lifted_fraction": [float(r[3]) for r in rows],
-            "modes": [{"mode": k + 1, "frequency_hz": [float(x) for x in f[:, k]], "zeta": [float(x) for x in z[:, k]]}
+            "modes": [{"mode": k + 1, "frequency_hz": _finite_or_none(f[:, k]), "zeta": _finite_or_none(z[:, k])}
                       for k in range(z.shape[1])],
             "closure": {n: float(getattr(closure, n)) for n in GRANULAR_NAMES},
             "paper_level_n": TEST_LEVEL_N}
+
+
+def _finite_or_none(values):
+    return [float(x) if np.isfinite(x) else None for x in values]
 
 
 def plot(result, path):
@@ -92,7 +98,8 @@ def plot(result, path):
     gamma = np.asarray(result["gamma_rms"])
     fig, (ax, reg) = plt.subplots(2, 1, figsize=(7.0, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]})
     for m in result["modes"]:
-        ax.loglog(force, m["zeta"], "o-", label=f"mode {m['mode']} ({np.median(m['frequency_hz']):.0f} Hz)")
+        zeta, freq = (np.array(m[k], dtype=float) for k in ("zeta", "frequency_hz"))  # None -> NaN: a gap
+        ax.loglog(force, zeta, "o-", label=f"mode {m['mode']} ({np.nanmedian(freq):.0f} Hz)")
     lifted = gamma >= 1.0
     for a in (ax, reg):
         if lifted.any():

@@ -83,7 +83,9 @@ def _to_closure(theta):
     values = []
     for t, n in zip(theta, GRANULAR_NAMES):
         lo, hi = _bounds(n)
-        values.append(jnp.exp(lo + (hi - lo) * jax.nn.sigmoid(t)))
+        # kept 1e-9 inside the range: a saturated logistic would round onto the bound, which the
+        # closure's own range check rejects (an LM trial step that far is then simply worse)
+        values.append(jnp.exp(lo + (hi - lo) * jnp.clip(jax.nn.sigmoid(t), 1e-9, 1.0 - 1e-9)))
     return GranularClosure(*values)
 
 

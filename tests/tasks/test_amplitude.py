@@ -67,6 +67,19 @@ def test_command_writes_json_and_figure(curve, tmp_path, capsys):
     assert (out / "amplitude.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_merged_mode_is_null_and_drawn_as_a_gap(curve, tmp_path):
+    """A mode without a peak of its own at some level (merged into the bed's resonance; NaN from the
+    half-power fit) is ``null`` in the JSON, as in ``pdjax damping``, and a gap in the figure."""
+    import copy
+
+    assert amplitude._finite_or_none(np.array([0.01, np.nan, np.inf])) == [0.01, None, None]
+    result = copy.deepcopy(curve)
+    result["modes"][4]["zeta"][1] = result["modes"][4]["frequency_hz"][1] = None
+    json.dumps(result, allow_nan=False)
+    path = amplitude.plot(result, str(tmp_path / "amplitude.png"))
+    assert open(path, "rb").read()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 @pytest.mark.parametrize("argv, words", [
     (["--levels", "0.1,abc"], ["--levels", "'0.1,abc'", "N RMS"]),
     (["--levels", "0.1,5000"], ["force level", "5000", "N"]),
@@ -93,6 +106,22 @@ def test_closure_command_contract(capsys):
         assert p["lower"] <= p["value"] <= p["upper"] and p["std"] >= 0.0 and p["source"]
     assert set(out["score"]["by_diameter"]) == {"0.1", "0.5"}
     assert out["force_rms_n"] == 10.0
+
+
+def test_saturated_fit_step_stays_inside_every_range():
+    """A Levenberg–Marquardt trial step far past a bound maps to a value just inside it (the
+    closure's range check would reject one rounded onto the bound) and back to a finite θ."""
+    import jax.numpy as jnp
+
+    from pdjax.bed.closure import GRANULAR, GRANULAR_NAMES
+    from pdjax.tasks import closure_fit
+
+    for sign in (1.0, -1.0):
+        closure = closure_fit._to_closure(sign * jnp.array([60.0, -60.0, 60.0, -60.0]))
+        for name in GRANULAR_NAMES:
+            value = float(getattr(closure, name))
+            assert GRANULAR[name]["lower"] < value < GRANULAR[name]["upper"], (name, value)
+        assert np.all(np.isfinite(np.asarray(closure_fit._to_theta(closure))))
 
 
 def test_shipped_closure_record_reproduces():
