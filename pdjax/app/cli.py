@@ -354,16 +354,23 @@ def _calibrate(args):
 
 
 def _closure(args):
+    from pdjax._validate import PdjaxInputError, check_range
     from pdjax.bed.closure import granular_record
 
     def say(text):
         if not args.quiet:
             print(text, file=sys.stderr, flush=True)
 
+    if args.force_rms is not None and not args.refit:
+        raise PdjaxInputError(f"--force-rms = {args.force_rms:g} N needs --refit (the shipped fit is at "
+                              f"{granular_record()['force_rms_n']:g} N RMS)")
     if args.refit:
         from pdjax.tasks import closure_fit
 
-        rec = closure_fit.run(args.out, steps=args.steps, progress=say)
+        level = closure_fit.TEST_LEVEL_N if args.force_rms is None else args.force_rms
+        check_range(level, "--force-rms", 1e-3, 1e3, unit="N RMS")
+        check_range(args.steps, "--steps", 1, 100, unit="steps")
+        rec = closure_fit.run(args.out, steps=args.steps, force_rms=level, progress=say)
     else:
         rec = granular_record()
     out = {"parameters": rec["parameters"], "score": rec["score"], "force_rms_n": rec["force_rms_n"],
@@ -645,6 +652,8 @@ def build_parser():
     p.add_argument("--out", default="pdjax/data/granular.json",
                    help="with --refit: where to write the record (default pdjax/data/granular.json)")
     p.add_argument("--steps", type=int, default=10, help="with --refit: Levenberg-Marquardt steps at most (default 10)")
+    p.add_argument("--force-rms", type=float, default=None,
+                   help="with --refit: the random force's RMS to fit at, N (default the paper's level, 10 N)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_closure)
 

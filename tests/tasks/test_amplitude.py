@@ -95,6 +95,19 @@ def test_bad_input_one_line_and_nothing_written(tmp_path, capsys, argv, words):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("argv, words", [
+    (["--force-rms", "3"], ["--force-rms", "3 N", "--refit"]),
+    (["--refit", "--force-rms", "0"], ["--force-rms", "0", "N RMS"]),
+    (["--refit", "--steps", "0"], ["--steps", "0", "[1, 100]"]),
+])
+def test_closure_bad_input_one_line_before_any_fit(tmp_path, capsys, argv, words):
+    out = tmp_path / "granular.json"
+    assert cli.main(["closure", "--out", str(out), "--quiet", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and all(w in err for w in words), err
+    assert not out.exists()
+
+
 def test_closure_command_contract(capsys):
     """``pdjax closure --json``: every fitted parameter with value, 1σ, the pre-fixed range (the
     value inside it), unit, meaning and source; at most 4 of them; the score of the shipped fit."""
