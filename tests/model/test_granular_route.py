@@ -76,7 +76,7 @@ def test_gradient_matches_finite_differences(beam, bands):
     names = ("softness", "micro_slip", "cohesion", "wall_softness")
     x0 = jnp.array([0.3, 5.0, 30.0, 0.01])
     lo, hi = bands[0][2], bands[1][2]
-    freqs = jnp.arange(lo, hi, 1.0)
+    freqs = jnp.arange(lo, hi, 4.0)  # 4 Hz lines: the statistics' quadrature too (1600 lines to 6.4 kHz)
 
     def energy(x):
         sys = modal_system(beam, bed, num_modes=MODES, spheres_per_hole=2, granular=GranularClosure(*x))
