@@ -365,10 +365,10 @@ def _closure(args):
         raise PdjaxInputError(f"--force-rms = {args.force_rms:g} N needs --refit (the shipped fit is at "
                               f"{granular_record()['force_rms_n']:g} N RMS)")
     if args.refit:
-        from pdjax.tasks import closure_fit
+        from pdjax.tasks import amplitude, closure_fit
 
         level = closure_fit.TEST_LEVEL_N if args.force_rms is None else args.force_rms
-        check_range(level, "--force-rms", 1e-3, 1e3, unit="N RMS")
+        check_range(level, "--force-rms", *amplitude.LEVEL_RANGE, unit="N RMS")
         check_range(args.steps, "--steps", 1, 100, unit="steps")
         rec = closure_fit.run(args.out, steps=args.steps, force_rms=level, progress=say)
     else:

@@ -16,7 +16,6 @@ unshipped results in validation/dem/runs/).
 """
 
 import argparse
-import glob
 import json
 import os
 
@@ -48,12 +47,9 @@ def main():
     args = ap.parse_args()
     points = json.load(open(DATA))["points"]
     if args.runs:  # a run in runs/ replaces the shipped point it redoes
-        fields = ("diameter_mm", "theta_nominal", "frequency_hz", "gamma", "modulus_pa", "friction", "restitution")
-        merged = {tuple(p.get(k) for k in fields): p for p in points}
-        for path in sorted(glob.glob(os.path.join(HERE, "runs", "*.json"))):
-            run = json.load(open(path))
-            merged[tuple(run.get(k) for k in fields)] = run
-        points = list(merged.values())
+        from run_dem import merged_with_runs
+
+        points = merged_with_runs(points)
     eta = float(load_granular().micro_slip)
     base = [p for p in points if p.get("friction", 0.4) == 0.4 and p.get("restitution", 0.6) == 0.6]
     base.sort(key=lambda p: (p["modulus_pa"], p["diameter_mm"], p["theta_nominal"], p["frequency_hz"], p["gamma"]))

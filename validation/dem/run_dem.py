@@ -257,26 +257,31 @@ def file_hash(path):
         return hashlib.sha256(f.read()).hexdigest()[:16]
 
 
+def merged_with_runs(points):
+    """``points`` with the results in runs/ (not committed) added: a run replaces the point it
+    redoes (same size, packing, frequency, Γ, modulus, friction and restitution)."""
+    def key(r):
+        return tuple(r[k] for k in ("diameter_mm", "theta_nominal", "frequency_hz", "gamma", "modulus_pa", "friction",
+                                    "restitution"))
+
+    merged = {key(r): r for r in points}
+    for name in sorted(os.listdir(RESULTS)) if os.path.isdir(RESULTS) else []:
+        with open(os.path.join(RESULTS, name)) as f:
+            r = json.load(f)
+        r.setdefault("friction", FRICTION)  # runs before the --friction/--restitution options
+        r.setdefault("restitution", RESTITUTION)
+        merged[key(r)] = r
+    return list(merged.values())
+
+
 def collect():
     version = subprocess.run(["liggghts", "-log", "none", "-in", "/dev/null"], capture_output=True, text=True,
                              check=False).stdout.splitlines()
     version = next((ln for ln in version if "LIGGGHTS" in ln), "LIGGGHTS-PUBLIC 3.8.0")
     dpkg = subprocess.run(["dpkg-query", "-W", "-f=${Version}", "liggghts"], capture_output=True, text=True,
                           check=False).stdout
-    def key(r):
-        return tuple(r[k] for k in ("diameter_mm", "theta_nominal", "frequency_hz", "gamma", "modulus_pa", "friction",
-                                    "restitution"))
-
-    # the shipped points stay unless a run in runs/ redoes one (runs/ is not committed)
     shipped = json.load(open(DATA))["points"] if os.path.exists(DATA) else []
-    points = {key(r): r for r in shipped}
-    for name in sorted(os.listdir(RESULTS)):
-        with open(os.path.join(RESULTS, name)) as f:
-            r = json.load(f)
-        r.setdefault("friction", FRICTION)  # runs before the --friction/--restitution options
-        r.setdefault("restitution", RESTITUTION)
-        points[key(r)] = r
-    points = list(points.values())
+    points = merged_with_runs(shipped)
     data = {
         "description": "LIGGGHTS DEM reference: periodic segment of a horizontal 6 mm hole filled with WC spheres, "
                        "wall vibrated across the hole z = A sin(2 pi f t); energy dissipated per cycle per metre "
