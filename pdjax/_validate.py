@@ -89,7 +89,7 @@ def check_range(x, name, lo=-math.inf, hi=math.inf, unit="", lo_open=False, hi_o
         bad = bad | ~np.isfinite(value_c)
         if bad.any():
             value = value_c[bad].ravel()[0] if value_c.ndim else float(value_c)
-            value_s = f"{value:g} {unit}" if unit else f"{value:g}"
+            value_s = f"{value:.10g} {unit}" if unit else f"{value:.10g}"  # digits enough to see 1.0000001
             raise PdjaxInputError(f"{name} = {value_s} is outside the allowed range {allowed}{unit_s}")
         return jnp.asarray(x, dtype=jnp.float64)
     x = jnp.asarray(x, dtype=jnp.float64)

@@ -29,6 +29,65 @@ def atomic_path(path):
             os.remove(tmp)
 
 
+@contextlib.contextmanager
+def folder_lock(path, wait=True, what="pdjax"):
+    """Hold an exclusive advisory lock on the folder ``path`` itself (created; released when the
+    block or the process ends). ``wait`` False: **raises** ``PdjaxInputError`` at once if another
+    process holds it (``what`` names the holder)."""
+    import fcntl
+
+    from pdjax._validate import PdjaxInputError
+
+    os.makedirs(path, exist_ok=True)
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            raise PdjaxInputError(f"--out = {str(path)!r} is in use by another {what}: wait for it or choose "
+                                  "another folder") from None
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+@contextlib.contextmanager
+def staged_folder(path):
+    """Yield a temporary folder inside ``path`` (created); on success move every file written
+    there into ``path`` under its lock (``folder_lock``), on failure remove it: a set of result
+    files appears whole or not at all (a full disk leaves the previous set, never part of a new
+    one), and two processes writing the same folder leave one whole set, the later one."""
+    import shutil
+
+    os.makedirs(path, exist_ok=True)
+    stage = tempfile.mkdtemp(prefix=".incomplete-", dir=path)
+    try:
+        yield stage
+        with folder_lock(path):
+            for name in sorted(os.listdir(stage)):
+                os.replace(os.path.join(stage, name), os.path.join(path, name))
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def writable_folder(path, option="--out"):
+    """Check, before any work, that ``path`` is or can become a folder this process may write:
+    **raises** ``PdjaxInputError`` naming ``option`` and the reason."""
+    from pdjax._validate import PdjaxInputError
+
+    if not str(path).strip():
+        raise PdjaxInputError(f"{option} = {path!r} must name a folder")
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise PdjaxInputError(f"{option} = {path!r} is a file, not a folder")
+    parent = os.path.abspath(path)
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise PdjaxInputError(f"{option} = {path!r}: {parent!r} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise PdjaxInputError(f"{option} = {path!r}: folder {parent!r} is not writable")
+
+
 def write_text(path, text):
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
         f.write(text)
@@ -73,23 +132,42 @@ def write_csv(path, header, columns, config=None):
     write_text(path, buf.getvalue())
 
 
+#: Largest configuration file read, bytes: configurations are a few hundred bytes.
+MAX_CONFIG_BYTES = 1 << 20
+
+
 def read_toml(path):
     """The table of the TOML file ``path``; ``PdjaxInputError`` (a ``ValueError``) naming the
-    file (and, for malformed TOML, the line and column) if it cannot be read or parsed,
-    nesting too deep for the parser included."""
+    file (and, for malformed TOML, the line and column) if it cannot be read, is larger than
+    ``MAX_CONFIG_BYTES``, is not UTF-8 or cannot be parsed, nesting too deep for the parser
+    included."""
     import tomllib
 
     from pdjax._validate import PdjaxInputError
 
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            data = f.read(MAX_CONFIG_BYTES + 1)  # a bounded read: /dev/zero or a huge file stop here
     except OSError as exc:
         raise PdjaxInputError(f"config {path}: cannot read ({exc.strerror or exc})") from None
+    if len(data) > MAX_CONFIG_BYTES:
+        raise PdjaxInputError(f"config {path}: larger than the allowed {MAX_CONFIG_BYTES} bytes")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise PdjaxInputError(f"config {path}: not UTF-8 text (byte {exc.start}); a TOML file is expected") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise PdjaxInputError(f"config {path}: malformed TOML: {exc}") from None
     except RecursionError:  # tomllib recurses once per nested array or inline table
         raise PdjaxInputError(f"config {path}: malformed TOML: arrays or tables nested too deeply") from None
+
+
+def short(value, limit=80):
+    """``repr(value)`` cut to ``limit`` characters (with its length) for error messages."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 def save_figure(fig, path):

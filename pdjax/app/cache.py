@@ -16,6 +16,25 @@ after an eager solve), and it reports any non-finite result.
 """
 
 import os
+import sys
+
+
+def _private_folder(path):
+    """Create ``path`` (and missing parents) readable by this user only, whatever the umask: it
+    holds machine code. **Raises** ``OSError`` if it cannot be created or written."""
+    missing = []
+    head = os.path.abspath(path)
+    while not os.path.exists(head):
+        missing.append(head)
+        head = os.path.dirname(head)
+    for folder in reversed(missing):
+        try:
+            os.mkdir(folder, 0o700)
+        except FileExistsError:  # another process made it meanwhile
+            continue
+        os.chmod(folder, 0o700)  # mkdir's mode is masked by the umask, never widened
+    if not os.path.isdir(path) or not os.access(path, os.W_OK | os.X_OK):
+        raise OSError(13, "not a writable folder")
 
 
 def cache_dir():
@@ -43,7 +62,13 @@ def enable(no_cache=False):
     import jax
 
     path = cache_dir()
-    os.makedirs(path, exist_ok=True)
+    try:
+        _private_folder(path)
+    except OSError as exc:  # read-only or not creatable: run without it, say so once
+        print(f"pdjax: warning: compilation cache {path} is not usable ({exc.strerror or exc}); running "
+              "without it (set PDJAX_CACHE_DIR to a writable folder, or PDJAX_NO_CACHE=1)", file=sys.stderr)
+        jax.config.update("jax_enable_compilation_cache", False)
+        return None
     jax.config.update("jax_enable_compilation_cache", True)
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)

@@ -51,13 +51,14 @@ def _audit(args):
 
 
 def _bed(args):
-    from pdjax.bed.material import PARTICLE_MATERIALS
+    from pdjax._validate import PdjaxInputError, check_range
+    from pdjax.bed.material import DIAMETER_RANGE, PARTICLE_MATERIALS
     from pdjax.bed.packing import ParticleBed
 
     if args.material not in PARTICLE_MATERIALS:
-        from pdjax._validate import PdjaxInputError
-
-        raise PdjaxInputError(f"material = {args.material!r} is not one of {sorted(PARTICLE_MATERIALS)}")
+        raise PdjaxInputError(f"--material = {args.material!r} is not one of {sorted(PARTICLE_MATERIALS)}")
+    check_range(args.diameter_mm, "--diameter-mm", DIAMETER_RANGE[0] * 1e3, DIAMETER_RANGE[1] * 1e3, unit="mm")
+    check_range(args.packing, "--packing", 0.0, 1.0, lo_open=True)
     return ParticleBed(PARTICLE_MATERIALS[args.material], args.diameter_mm * 1e-3, args.packing)
 
 
@@ -83,7 +84,7 @@ def _resolve_structure(args):
     from pdjax._validate import PdjaxInputError, check_range
 
     if args.structure not in paper.PROTOCOLS:
-        raise PdjaxInputError(f"structure = {args.structure!r} is not one of "
+        raise PdjaxInputError(f"--structure = {args.structure!r} is not one of "
                               f"{', '.join(map(repr, paper.SPECIMENS))}")
     protocol = paper.PROTOCOLS[args.structure]
     args.num_modes = protocol.model_modes if args.num_modes is None else args.num_modes
@@ -112,6 +113,7 @@ def _damping(args):
     from pdjax import io, paper
     from pdjax._validate import check_range
     from pdjax.model.bands import resonances, search_bands
+    from pdjax.model.excitation import FORCE_RANGE
     from pdjax.model.response import damping
     from pdjax.tasks.calibration import SETTINGS
 
@@ -128,10 +130,10 @@ def _damping(args):
         from pdjax.tasks.closure_fit import TEST_LEVEL_N
 
         level = TEST_LEVEL_N if granular else SETTINGS["force_rms_n"]
-    check_range(level, "force_rms", 0.0, lo_open=True, unit="N")
+    check_range(level, "--force-rms", *FORCE_RANGE, unit="N RMS")
     protocol = paper.PROTOCOLS[args.structure]
     count = protocol.reported_modes
-    check_range(args.num_modes, "num_modes", count, protocol.max_modes)
+    check_range(args.num_modes, "--num-modes", count, protocol.max_modes)
     system = _system(args, bed)
     point = protocol.default_point if args.point is None else args.point
     bands = search_bands(system, count, protocol.band_rule)
@@ -152,7 +154,13 @@ def _damping(args):
     route = result.route
     bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
     if bad and not protocol.arrangements:
-        raise RuntimeError(f"no resonance found for modes {bad}: refine --resolution-hz")
+        lows, highs = bands
+        where = ", ".join(f"mode {k} ({lows[k - 1]:.0f}-{highs[k - 1]:.0f} Hz)" for k in bad)
+        cause = ("has no resonance peak of its own in its band: it has merged with the particle bed's "
+                 "resonance, so no half-power damping exists there" if args.route == "linear" else
+                 "shows no resonance peak in its band: merged with the bed's resonance, or too few lines "
+                 "(refine --resolution-hz)")
+        raise RuntimeError(f"{where} {cause}")
     # an unresolved mode (merged into the spheres' hump) reports its undamped coupled resonance, zeta null
     f = np.where(np.isfinite(f), f, np.sort(resonances(system, count)))
     out = {
@@ -181,26 +189,12 @@ def _damping(args):
 
 
 def _simulate(args):
-    import os
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
     from pdjax import io
-    from pdjax._validate import check_range
     from pdjax.model import excitation
-    from pdjax.model.frf import welch_h1
     from pdjax.model.simulate import default_max_steps, simulate
 
-    check_range(args.duration, "duration", 0.0, lo_open=True, unit="s")
+    _check_simulate(args)
     bed = None if args.empty else _bed(args)
-    if args.structure != "beam":
-        from pdjax._validate import PdjaxInputError
-
-        raise PdjaxInputError(f"structure = {args.structure!r}: only 'beam' is available for this command")
     system = _system(args, bed)
     kind = args.excitation
     if kind == "random":
@@ -220,23 +214,43 @@ def _simulate(args):
     r = simulate(system, force, args.duration, fs, max_steps=max_steps, progress=not args.quiet)
     config = {"structure": args.structure, "empty": args.empty, "diameter_mm": args.diameter_mm,
               "packing": args.packing, "material": args.material, "excitation": kind, "amplitude": args.amplitude,
-              "duration_s": args.duration, "sample_rate_hz": fs, "seed": args.seed, "num_modes": args.num_modes}
+              "duration_s": args.duration, "sample_rate_hz": fs, "seed": args.seed, "num_modes": args.num_modes,
+              "frequency_hz": args.frequency_hz, "f1_hz": args.f1_hz, "band_hz": args.band_hz,
+              "resolution_hz": args.resolution_hz, "max_steps": max_steps}
     columns = [r.ts, r.force]
     header = ["t_s", "force_N"]
     for i in range(r.displacement.shape[0]):
         header += [f"disp{i + 1}_m", f"vel{i + 1}_m_s", f"acc{i + 1}_m_s2"]
         columns += [r.displacement[i], r.velocity[i], r.acceleration[i]]
-    os.makedirs(args.out, exist_ok=True)
-    io.write_csv(os.path.join(args.out, "timeseries.csv"), header, columns, config)
+    with io.staged_folder(args.out) as stage:  # the four files appear together or not at all
+        _simulate_outputs(args, stage, r, config, header, columns)
+    print(f"wrote timeseries.csv, frf.csv, ledger.json, frf.png to {args.out}")
+    print("energy (J): " + ", ".join(f"{k} {float(v[-1]):.4e}" for k, v in r.ledger.items()))
+
+
+def _simulate_outputs(args, out, r, config, header, columns):
+    import os
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from pdjax import io
+    from pdjax.model.frf import welch_h1
+
+    kind, fs = args.excitation, args.sample_rate
+    io.write_csv(os.path.join(out, "timeseries.csv"), header, columns, config)
     if kind == "impulse":  # one transient record, rectangular window (a hammer test)
         freqs, h, coh = welch_h1(r.acceleration, r.force, fs, len(r.ts), overlap=0.0, window="boxcar")
     else:
         freqs, h, coh = welch_h1(r.acceleration, r.force, fs, int(min(len(r.ts), round(fs / args.resolution_hz))))
-    io.write_csv(os.path.join(args.out, "frf.csv"),
+    io.write_csv(os.path.join(out, "frf.csv"),
                  ["frequency_hz"] + [f"{p}{i + 1}" for i in range(h.shape[0]) for p in ("re_H", "im_H", "coh")],
                  [freqs] + [c for i in range(h.shape[0]) for c in (h[i].real, h[i].imag, coh[i])], config)
     ledger = {k: float(v[-1]) for k, v in r.ledger.items()}
-    io.write_json(os.path.join(args.out, "ledger.json"),
+    io.write_json(os.path.join(out, "ledger.json"),
                   {**io.provenance(config), "energy_J": ledger, "stored_J": float(r.stored[-1]),
                    "max_ledger_residual": float(np.max(np.abs(r.ledger_residual()))),
                    "num_steps": int(r.num_steps)})
@@ -251,12 +265,39 @@ def _simulate(args):
     ax.set_title(f"H1 accelerance, {kind} excitation")
     ax.legend()
     ax.grid(True, which="both", alpha=0.3)
-    io.save_figure(fig, os.path.join(args.out, "frf.png"))
-    print(f"wrote timeseries.csv, frf.csv, ledger.json, frf.png to {args.out}")
-    print("energy (J): " + ", ".join(f"{k} {v:.4e}" for k, v in ledger.items()))
+    io.save_figure(fig, os.path.join(out, "frf.png"))
+    plt.close(fig)
+
+
+#: Most output samples one ``simulate`` run may write (duration × sample rate): 2²⁴, 17 min at 16 kHz.
+MAX_SAMPLES = 1 << 24
+
+
+def _check_simulate(args):
+    """Every ``simulate`` option checked before any work: one line naming the option."""
+    from pdjax import io
+    from pdjax._validate import PdjaxInputError, check_range
+    from pdjax.model.excitation import FORCE_RANGE
+
+    if args.structure != "beam":
+        raise PdjaxInputError(f"--structure = {args.structure!r}: only 'beam' is available for this command")
+    io.writable_folder(args.out)
+    check_range(args.amplitude, "--amplitude", *FORCE_RANGE, unit="N")
+    check_range(args.sample_rate, "--sample-rate", 1e3, 1e6, unit="Hz")
+    check_range(args.duration, "--duration", 0.0, MAX_SAMPLES / args.sample_rate, lo_open=True, unit="s")
+    nyquist = args.sample_rate / 2.0
+    check_range(args.band_hz, "--band-hz", 0.0, nyquist, lo_open=True, unit="Hz (up to half --sample-rate)")
+    check_range(args.frequency_hz, "--frequency-hz", 0.0, nyquist, lo_open=True, unit="Hz (up to half --sample-rate)")
+    check_range(args.f1_hz, "--f1-hz", 0.0, nyquist, lo_open=True, unit="Hz (up to half --sample-rate)")
+    check_range(args.resolution_hz, "--resolution-hz", 0.0, nyquist, lo_open=True, unit="Hz")
+    check_range(args.num_modes, "--num-modes", 1, 40)
+    check_range(args.seed, "--seed", 0, 2**32 - 1)
+    if args.max_steps is not None:
+        check_range(args.max_steps, "--max-steps", 1, 1e9, unit="steps")
 
 
 def _reproduce(args):
+    from pdjax import io
     from pdjax._validate import PdjaxInputError
     from pdjax.tasks.reproduce import reproduce
 
@@ -265,6 +306,7 @@ def _reproduce(args):
 
     if args.leave_one_out and not args.recalibrate:
         raise PdjaxInputError("--leave-one-out refits the closure: use it with --recalibrate")
+    io.writable_folder(args.out)
     reproduce(args.out, recalibrate=args.recalibrate, leave_one_out=args.leave_one_out,
               progress=None if args.quiet else say)
 
@@ -274,15 +316,19 @@ def _segment(args):
     from pdjax._validate import PdjaxInputError, check_range
     from pdjax.tasks.segment import FREQUENCY_RANGE, GAMMA_RANGE, segment_dissipation
 
-    check_range(args.frequency_hz, "frequency", *FREQUENCY_RANGE, unit="Hz")
-    check_range(args.gamma, "gamma (peak wall acceleration / g)", *GAMMA_RANGE, lo_open=True)
-    check_range(args.hole_diameter_mm * 1e-3, "hole diameter", 0.0, lo_open=True, unit="m")
-    check_range(args.hole_diameter_mm - args.diameter_mm, "hole diameter - particle diameter", 0.0, lo_open=True,
+    check_range(args.frequency_hz, "--frequency-hz", *FREQUENCY_RANGE, unit="Hz")
+    check_range(args.gamma, "--gamma (peak wall acceleration / g)", *GAMMA_RANGE, lo_open=True)
+    check_range(args.hole_diameter_mm, "--hole-diameter-mm", 0.0, 50.0, lo_open=True, unit="mm")
+    check_range(args.hole_diameter_mm - args.diameter_mm, "--hole-diameter-mm - --diameter-mm", 0.0, lo_open=True,
                 unit="mm")
-    modulus = None if args.contact_modulus is None else check_range(args.contact_modulus, "contact modulus", 0.0,
-                                                                    lo_open=True, unit="Pa")
-    if args.cycles < 10:
-        raise PdjaxInputError(f"cycles = {args.cycles} is outside the allowed range [10, inf)")
+    modulus = None if args.contact_modulus is None else check_range(args.contact_modulus, "--contact-modulus", 0.0,
+                                                                    1e12, lo_open=True, unit="Pa")
+    if args.restitution is not None:
+        from pdjax.bed.impact import restitution_table
+
+        check_range(args.restitution, "--restitution", float(restitution_table()[1].min()), 1.0)
+    if not 10 <= args.cycles <= 5000:
+        raise PdjaxInputError(f"--cycles = {args.cycles} is outside the allowed range [10, 5000] (dimensionless)")
     bed = _bed(args)
     r = segment_dissipation(bed, args.frequency_hz, args.gamma, hole_diameter=args.hole_diameter_mm * 1e-3,
                             restitution=args.restitution, contact_modulus=modulus, cycles=args.cycles,
@@ -303,6 +349,7 @@ def _segment(args):
 def _optimise(args):
     import os
 
+    from pdjax import io
     from pdjax._validate import PdjaxInputError
     from pdjax.app.study import describe, run_study
 
@@ -312,7 +359,9 @@ def _optimise(args):
 
     if args.config is not None and not os.path.exists(args.config):
         raise PdjaxInputError(f"config {args.config}: cannot read (No such file or directory)")
-    record = run_study(args.out, args.config, resume=args.resume, progress=say)
+    io.writable_folder(args.out)
+    with io.folder_lock(args.out, wait=False, what="pdjax optimise"):  # one study per folder (its checkpoint)
+        record = run_study(args.out, args.config, resume=args.resume, progress=say)
     print(describe(record))
 
 
@@ -331,7 +380,7 @@ def _modes(args):
     from pdjax._validate import PdjaxInputError
 
     if args.count < 1 or args.count > 20:
-        raise PdjaxInputError(f"count = {args.count} is outside the allowed range [1, 20]")
+        raise PdjaxInputError(f"--count = {args.count} is outside the allowed range [1, 20] (dimensionless)")
     from pdjax import paper
 
     structure = paper.specimen(args.structure)
@@ -354,6 +403,9 @@ def _calibrate(args):
 
 
 def _closure(args):
+    import os
+
+    from pdjax import io
     from pdjax._validate import PdjaxInputError, check_range
     from pdjax.bed.closure import granular_record
 
@@ -370,6 +422,9 @@ def _closure(args):
         level = closure_fit.TEST_LEVEL_N if args.force_rms is None else args.force_rms
         check_range(level, "--force-rms", *amplitude.LEVEL_RANGE, unit="N RMS")
         check_range(args.steps, "--steps", 1, 100, unit="steps")
+        if os.path.isdir(args.out):
+            raise PdjaxInputError(f"--out = {args.out!r} is a folder: name the record's file (.json)")
+        io.writable_folder(os.path.dirname(os.path.abspath(args.out)), "--out")
         rec = closure_fit.run(args.out, steps=args.steps, force_rms=level, progress=say)
     else:
         rec = granular_record()
@@ -393,6 +448,7 @@ def _amplitude(args):
     from pdjax.tasks import amplitude
 
     levels = amplitude.DEFAULT_LEVELS if args.levels is None else amplitude.levels_from_text(args.levels)
+    io.writable_folder(args.out)
 
     def say(i, n, force):
         if not args.quiet:
@@ -402,8 +458,9 @@ def _amplitude(args):
                               progress=say)
     import os
 
-    io.write_json(os.path.join(args.out, "amplitude.json"), result)
-    amplitude.plot(result, os.path.join(args.out, "amplitude.png"))
+    with io.staged_folder(args.out) as stage:  # both files or neither
+        io.write_json(os.path.join(stage, "amplitude.json"), result)
+        amplitude.plot(result, os.path.join(stage, "amplitude.png"))
     if args.json:
         print(json.dumps(result))
         return
@@ -721,6 +778,10 @@ def main(argv=None):
         # with the cache on, no host callbacks (cannot be cached): for this command only
         with traced_checks_as("nan") if cache.enable(args.no_cache) else contextlib.nullcontext():
             args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C: one line; the study's checkpoint is whole (written atomically)
+        again = " (continue with --resume)" if args.command == "optimise" else ""
+        print(f"pdjax {args.command}: interrupted{again}", file=sys.stderr)
+        return 130
     except Exception as exc:  # one line, no traceback; PdjaxInputError (bad input) among them
         text = str(exc).strip()
         message = _first_meaningful_line(text) if text else type(exc).__name__

@@ -22,7 +22,7 @@ def _typed(where, key, value, kind):
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
-        raise PdjaxInputError(f"{where}: key {key!r} must be {kind.__name__}, got {value!r}")
+        raise PdjaxInputError(f"{where}: key {key!r} must be {kind.__name__}, got {io.short(value)}")
     return value
 
 
@@ -44,19 +44,21 @@ def read_config(path, overrides, defaults, choices):
         default, kind, lo, hi, unit = defaults[key]
         value = _typed(where, key, value, kind)
         if kind in (int, float) and not (lo <= value <= hi):
-            raise PdjaxInputError(f"{where}: key {key!r} = {value!r} is outside the allowed range "
+            raise PdjaxInputError(f"{where}: key {key!r} = {io.short(value)} is outside the allowed range "
                                   f"{_range(lo, hi, unit)}")
         if key in choices and value not in choices[key]:
-            raise PdjaxInputError(f"{where}: key {key!r} = {value!r} is not one of {list(choices[key])}")
-        if key == "materials" and (not value or any(m not in PARTICLE_MATERIALS for m in value)):
-            raise PdjaxInputError(f"{where}: key 'materials' = {value!r} must be a non-empty list of "
+            raise PdjaxInputError(f"{where}: key {key!r} = {io.short(value)} is not one of {list(choices[key])}")
+        if key == "materials" and (not value or not all(isinstance(m, str) for m in value)
+                                   or len(set(value)) < len(value) or any(m not in PARTICLE_MATERIALS for m in value)):
+            raise PdjaxInputError(f"{where}: key 'materials' = {io.short(value)} must be a non-empty list of distinct "
                                   f"{sorted(PARTICLE_MATERIALS)}")
         if key in ("modes", "band_hz") and not (key == "band_hz" and value == [] == default):
             number = int if key == "modes" else int | float
             bad = [x for x in value if isinstance(x, bool) or not isinstance(x, number) or not lo <= x <= hi]
-            if bad or not value or (key == "band_hz" and (len(value) != 2 or value[0] >= value[1])):
-                shape = "[lo, hi] with lo < hi" if key == "band_hz" else "a non-empty list of mode numbers"
-                raise PdjaxInputError(f"{where}: key {key!r} = {value!r} must be {shape} in "
+            too_many = key == "modes" and not bad and (len(value) > hi - lo + 1 or len(set(value)) < len(value))
+            if bad or not value or too_many or (key == "band_hz" and (len(value) != 2 or value[0] >= value[1])):
+                shape = "[lo, hi] with lo < hi" if key == "band_hz" else "a non-empty list of distinct mode numbers"
+                raise PdjaxInputError(f"{where}: key {key!r} = {io.short(value)} must be {shape} in "
                                       f"{_range(lo, hi, unit)}")
         config[key] = value
     if "diameter_mm_min" in config and "diameter_mm_max" in config \
@@ -81,8 +83,8 @@ def read_options(path, options):
         kind, allowed = options[key]
         value = _typed(where, key, value, kind)
         if kind is float and not math.isfinite(value):
-            raise PdjaxInputError(f"{where}: key {key!r} = {value!r} must be finite")
+            raise PdjaxInputError(f"{where}: key {key!r} = {io.short(value)} must be finite")
         if allowed is not None and value not in allowed:
-            raise PdjaxInputError(f"{where}: key {key!r} = {value!r} is not one of {list(allowed)}")
+            raise PdjaxInputError(f"{where}: key {key!r} = {io.short(value)} is not one of {list(allowed)}")
         values[key] = value
     return values

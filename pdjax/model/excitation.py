@@ -19,6 +19,8 @@ from pdjax._validate import check_range
 #: none; at this level the beds stay seated (docs/MODEL.md §13), and the calibration holds.
 TEST_FORCE_RMS = 0.5
 TEST_BAND_HZ = 6400.0
+#: Force levels the command line accepts (random RMS or peak), N: from a tap to a large shaker.
+FORCE_RANGE = (1e-3, 1e3)
 
 
 class Harmonic(eqx.Module):

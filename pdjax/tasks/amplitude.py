@@ -19,13 +19,14 @@ from pdjax.bed.material import PARTICLE_MATERIALS
 from pdjax.bed.packing import ParticleBed
 from pdjax.bed.pressure import GRAVITY
 from pdjax.model.bands import lines, search_bands
+from pdjax.model.excitation import FORCE_RANGE
 from pdjax.model.linear import granular_response
 from pdjax.model.response import fit_bands
 from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, specimen_kwargs
 
 #: Default levels: random force RMS over 0–6.4 kHz, N (8 log-spaced over 0.1–30 N).
 DEFAULT_LEVELS = tuple(float(x) for x in np.geomspace(0.1, 30.0, 8))
-LEVEL_RANGE = (1e-3, 1e3)  # N
+LEVEL_RANGE = FORCE_RANGE  # N
 
 
 def _system(structure, bed, closure):

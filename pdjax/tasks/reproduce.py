@@ -174,14 +174,15 @@ def _figures(out_dir, pred, freqs, empty_frf, measured, theory):
     return paths
 
 
-def reproduce(out_dir="out/reproduce", recalibrate=False, leave_one_out=False, progress=None, stream=sys.stdout):
+def reproduce(out_dir="out/reproduce", recalibrate=False, leave_one_out=False, progress=None, stream=None):
     """Run the whole comparison; write ``out_dir``/{table4.csv, summary.json, *.png}.
 
     **Arguments:** ``recalibrate`` refits the closure (``calibration.calibrate``) instead of
     loading the shipped one, ``leave_one_out`` also refits it without each configuration;
-    ``progress(text)`` receives progress lines; the report is printed to ``stream``.
-    **Returns** the summary dict.
+    ``progress(text)`` receives progress lines; the report is printed to ``stream`` (default
+    the ``sys.stdout`` of the call, not of the import). **Returns** the summary dict.
     """
+    stream = sys.stdout if stream is None else stream
     clock = time.time()
     say = progress or (lambda text: None)
     record = calibration.record()

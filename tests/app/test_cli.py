@@ -40,13 +40,13 @@ def test_modes_json_contract(capsys):
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["damping", "--packing", "1.5", "--json"], "packing ratio Theta = 1.5"),
-    (["damping", "--diameter-mm", "3", "--json"], "particle diameter = 0.003 m"),
-    (["damping", "--material", "lead", "--json"], "material = 'lead'"),
-    (["damping", "--structure", "disk", "--json"], "structure = 'disk'"),
+    (["damping", "--packing", "1.5", "--json"], "--packing = 1.5"),
+    (["damping", "--diameter-mm", "3", "--json"], "--diameter-mm = 3 mm"),
+    (["damping", "--material", "lead", "--json"], "--material = 'lead'"),
+    (["damping", "--structure", "disk", "--json"], "--structure = 'disk'"),
     (["damping", "--arrangement", "full", "--json"], "--partial-fraction and --point apply to --structure plate"),
-    (["modes", "--count", "0"], "count = 0"),
-    (["simulate", "--duration", "-1", "--out", "/tmp/pdjax-never"], "duration = -1 s"),
+    (["modes", "--count", "0"], "--count = 0"),
+    (["simulate", "--duration", "-1", "--out", "/tmp/pdjax-never"], "--duration = -1 s"),
 ])
 def test_bad_input_is_one_line_and_nonzero(capsys, argv, needle):
     code, out, err = run(capsys, *argv)
@@ -168,7 +168,7 @@ def test_config_is_applied_whatever_the_spelling(capsys, tmp_path, spelling):
     code = _code(argv)
     out, err = capsys.readouterr()
     assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
-    assert "packing ratio Theta = 1.5" in err
+    assert "--packing = 1.5" in err
 
 
 @pytest.mark.parametrize("option", ["--conf", "--confi", "--diameter", "--num-mode"])
@@ -355,3 +355,104 @@ def test_a_traced_check_fails_with_its_own_one_line_message(jit):
     with pytest.raises(Exception) as info:
         jax.block_until_ready(check(1.0))
     assert _first_meaningful_line(str(info.value)) == "the fixed point did not converge"
+
+
+# --------------------------------------------------------------------------- reliability of the front door
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda p: p.write_text("diameter_mm = [" + ",".join(["1"] * 200_000) + "]\n"), "... ("),
+    (lambda p: p.write_bytes(bytes(range(128, 256)) * 8), "not UTF-8 text"),
+    (lambda p: p.write_text("# " + "x" * (2 << 20) + "\n"), "larger than the allowed 1048576 bytes"),
+])
+def test_bad_config_files_are_one_short_line_naming_the_file(capsys, tmp_path, make, needle):
+    path = tmp_path / "cfg.toml"
+    make(path)
+    code = _code(["damping", "--config", str(path), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err[:500]
+    assert str(path) in err and needle in err and len(err) < 400, err[:500]
+
+
+def test_an_endless_config_stream_is_refused():
+    """``--config /dev/zero`` reads a bounded prefix and stops (it used to exhaust memory)."""
+    proc = subprocess.run([sys.executable, "-m", "pdjax.app.cli", "damping", "--config", "/dev/zero"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "/dev/zero" in proc.stderr and "larger than the allowed" in proc.stderr
+
+
+def _no_work(*args, **kwargs):
+    raise AssertionError("computed before checking --out")
+
+
+@pytest.mark.parametrize("command, target", [
+    (["simulate", "--quiet"], "pdjax.model.simulate.simulate"),
+    (["optimise", "--quiet"], "pdjax.app.study.run_study"),
+    (["amplitude", "--quiet"], "pdjax.tasks.amplitude.curves"),
+    (["reproduce", "--quiet"], "pdjax.tasks.reproduce.reproduce"),
+])
+@pytest.mark.parametrize("kind", ["file", "empty", "under a file"])
+def test_out_is_checked_before_any_work(capsys, monkeypatch, tmp_path, command, target, kind):
+    module, name = target.rsplit(".", 1)
+    monkeypatch.setattr(__import__(module, fromlist=[name]), name, _no_work)
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    out = {"file": str(afile), "empty": "", "under a file": str(afile / "sub")}[kind]
+    code = _code([*command, "--out", out])
+    _, err = capsys.readouterr()
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "--out = " in err and "computed before" not in err, err
+
+
+def test_a_full_disk_leaves_no_partial_simulate_set(capsys, monkeypatch, tmp_path):
+    """The figure, written last, fails: none of the four files appears, no staging is left."""
+    from pdjax import io
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(io, "save_figure", full)
+    out = tmp_path / "run"
+    code, _, err = run(capsys, "simulate", "--empty", "--excitation", "impulse", "--amplitude", "50",
+                       "--duration", "0.05", "--num-modes", "3", "--quiet", "--out", str(out))
+    assert code == 2 and "No space left" in err
+    assert list(out.iterdir()) == [], list(out.iterdir())
+
+
+def test_simulate_hash_covers_every_option(capsys, tmp_path):
+    """Every option that changes the run is in the recorded configuration and its hash."""
+    common = ["simulate", "--empty", "--excitation", "impulse", "--amplitude", "50", "--duration", "0.05",
+              "--num-modes", "3", "--quiet"]
+    hashes = set()
+    for extra in ([], ["--resolution-hz", "20"], ["--band-hz", "5000"], ["--frequency-hz", "900"],
+                  ["--f1-hz", "5000"], ["--max-steps", "200000"]):
+        out = tmp_path / f"run{len(hashes)}"
+        assert run(capsys, *common, *extra, "--out", str(out))[0] == 0
+        ledger = json.loads((out / "ledger.json").read_text())
+        assert {"band_hz", "frequency_hz", "f1_hz", "resolution_hz", "max_steps"} <= set(ledger["config"])
+        hashes.add(ledger["config_hash"])
+    assert len(hashes) == 6
+
+
+def test_ctrl_c_is_one_line_naming_resume(capsys, monkeypatch, tmp_path):
+    import pdjax.app.study
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pdjax.app.study, "run_study", interrupted)
+    code = _code(["optimise", "--quiet", "--out", str(tmp_path / "o")])
+    _, err = capsys.readouterr()
+    assert code == 130 and err.strip() == "pdjax optimise: interrupted (continue with --resume)", err
+
+
+def test_a_second_optimise_on_the_same_folder_refuses(tmp_path):
+    from pdjax import io
+
+    out, config = tmp_path / "o", tmp_path / "study.toml"
+    config.write_text("frobnicate = 1\n")  # a study that got past the lock would stop here, on its config
+    with io.folder_lock(str(out)):  # another process's study
+        holder = subprocess.run([sys.executable, "-m", "pdjax.app.cli", "optimise", "--quiet", "--config", str(config),
+                                 "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert holder.returncode == 2 and "is in use by another pdjax optimise" in holder.stderr, holder.stderr
+    assert len(holder.stderr.strip().splitlines()) == 1

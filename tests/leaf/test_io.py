@@ -90,3 +90,35 @@ def test_read_toml_errors_are_one_input_error(tmp_path, text, needle):
     assert needle in str(info.value) and str(path) in str(info.value) and "\n" not in str(info.value)
     with pytest.raises(PdjaxInputError, match="cannot read"):
         io.read_toml(tmp_path / "missing.toml")
+
+
+def test_staged_files_wait_for_the_folder_lock_and_appear_together(tmp_path):
+    """Two writers of one folder: the later set replaces the earlier whole, never file by file."""
+    import threading
+
+    out = tmp_path / "out"
+    done = threading.Event()
+
+    def writer():
+        with io.staged_folder(str(out)) as stage:
+            for name in ("a.txt", "b.txt"):
+                io.write_text(f"{stage}/{name}", "new")
+        done.set()
+
+    with io.folder_lock(str(out)):  # another process moving its set in
+        thread = threading.Thread(target=writer)
+        thread.start()
+        time.sleep(0.3)
+        assert not done.is_set() and not (out / "a.txt").exists()
+    thread.join(10)
+    assert done.is_set() and (out / "a.txt").read_text() == (out / "b.txt").read_text() == "new"
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt", "b.txt"]  # no staging left
+
+
+def test_a_failed_stage_leaves_nothing(tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(OSError):
+        with io.staged_folder(str(out)) as stage:
+            io.write_text(f"{stage}/a.txt", "x")
+            raise OSError(28, "No space left on device")
+    assert list(out.iterdir()) == []

@@ -318,7 +318,7 @@ def test_time_domain_check_agrees_with_the_linearised_route(spaces, objectives):
     ("steps = 'ten'", "key 'steps' must be int, got 'ten'"),
     ("band_hz = [5000.0, 100.0]", "key 'band_hz' = [5000.0, 100.0] must be [lo, hi]"),
     ("steps = [", "malformed TOML"),
-    ("modes = [1, 6]", "key 'modes' = [1, 6] must be a non-empty list of mode numbers in [1, 5]"),
+    ("modes = [1, 6]", "key 'modes' = [1, 6] must be a non-empty list of distinct mode numbers in [1, 5]"),
     # the plate study's keys, the same checker
     ("structure = 'plate'\nsteps = 0", "key 'steps' = 0 is outside the allowed range [1, 10000]"),
     ("structure = 'plate'\nmass_budget_g = -0.5",
@@ -326,7 +326,7 @@ def test_time_domain_check_agrees_with_the_linearised_route(spaces, objectives):
     ("structure = 'plate'\nmin_fill_length_mm = 400.0",
      "key 'min_fill_length_mm' = 400.0 is outside the allowed range [0, 299] mm"),
     ("structure = 'plate'\npoint = 5", "key 'point' = 5 is outside the allowed range [1, 4]"),
-    ("structure = 'plate'\nmodes = [2, 7]", "key 'modes' = [2, 7] must be a non-empty list of mode numbers in [1, 5]"),
+    ("structure = 'plate'\nmodes = [2, 7]", "key 'modes' = [2, 7] must be a non-empty list of distinct mode numbers in [1, 5]"),
     ("structure = 'plate'\nholes = 3", "unknown key 'holes'"),
     ("structure = 'shell'", "key 'structure' = 'shell' is not one of ['beam', 'plate']"),
     ("closure = 'foam'", "key 'closure' = 'foam' is not one of ['contact', 'granular']"),

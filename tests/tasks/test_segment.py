@@ -88,11 +88,11 @@ def test_cli_json_contract(capsys):
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["--frequency-hz", "0", "--gamma", "3"], "frequency = 0 Hz"),
+    (["--frequency-hz", "0", "--gamma", "3"], "--frequency-hz = 0 Hz"),
     (["--frequency-hz", "1792", "--gamma", "-1"], "gamma (peak wall acceleration / g) = -1"),
-    (["--frequency-hz", "1792", "--gamma", "3", "--packing", "1.2"], "packing ratio Theta = 1.2"),
-    (["--frequency-hz", "1792", "--gamma", "3", "--restitution", "1.5"], "restitution e = 1.5"),
-    (["--frequency-hz", "1792", "--gamma", "3", "--contact-modulus", "-1"], "contact modulus = -1 Pa"),
+    (["--frequency-hz", "1792", "--gamma", "3", "--packing", "1.2"], "--packing = 1.2"),
+    (["--frequency-hz", "1792", "--gamma", "3", "--restitution", "1.5"], "--restitution = 1.5"),
+    (["--frequency-hz", "1792", "--gamma", "3", "--contact-modulus", "-1"], "--contact-modulus = -1 Pa"),
 ])
 def test_cli_bad_input_one_line(capsys, argv, needle):
     code = main(["segment", "--json", *argv])

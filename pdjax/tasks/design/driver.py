@@ -9,6 +9,7 @@ import json
 import math
 import os
 import time
+import zipfile
 
 import equinox as eqx
 import jax
@@ -81,15 +82,37 @@ def save_checkpoint(path, meta, trees):
 
 
 def load_checkpoint(path, templates):
-    """Inverse of ``save_checkpoint``: ``(meta, {name: pytree})`` rebuilt on ``templates``."""
-    with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta"]))
-        trees = {}
-        for name, template in templates.items():
-            count = len(jax.tree.leaves(template))
-            if f"{name}/0" in data or count == 0:
-                leaves = [jnp.asarray(data[f"{name}/{k}"]) for k in range(count)]
-                trees[name] = jax.tree.unflatten(jax.tree.structure(template), leaves)
+    """Inverse of ``save_checkpoint``: ``(meta, {name: pytree})`` rebuilt on ``templates``, each
+    leaf checked against its template's shape and for NaN. **Raises**
+    ``PdjaxInputError`` ("checkpoint PATH is corrupt (...): remove it or drop --resume") for a
+    truncated, empty, foreign or damaged file."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if not isinstance(meta, dict) or not {"config_hash", "done", "current"} <= set(meta):
+                raise ValueError("its record lacks config_hash, done or current")
+            trees = {}
+            for name, template in templates.items():
+                leaves = jax.tree.leaves(template)
+                if f"{name}/0" not in data and leaves:
+                    continue
+                stored = [np.asarray(data[f"{name}/{k}"]) for k in range(len(leaves))]
+                for k, (a, t) in enumerate(zip(stored, leaves)):
+                    if a.shape != np.shape(t):
+                        raise ValueError(f"{name}/{k} has shape {a.shape}, expected {np.shape(t)}")
+                    if a.dtype.kind in "fc" and np.any(np.isnan(a)):  # (L-BFGS keeps inf in its state)
+                        raise ValueError(f"{name}/{k} holds NaN")
+                trees[name] = jax.tree.unflatten(jax.tree.structure(template), [jnp.asarray(a) for a in stored])
+            if not isinstance(meta["done"], list) or any(f"done{i}" not in trees for i in range(len(meta["done"]))):
+                raise ValueError("a finished run's design is missing")
+            current = meta["current"]
+            if current is not None and not ({"design", "state"} <= set(trees) and isinstance(current, dict)
+                                            and isinstance(current.get("index"), int)
+                                            and isinstance(current.get("history"), list)):
+                raise ValueError("the run in progress is incomplete")
+    except (OSError, EOFError, KeyError, ValueError, TypeError, zipfile.BadZipFile) as exc:
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise PdjaxInputError(f"checkpoint {path} is corrupt ({reason}): remove it or drop --resume") from None
     return meta, trees
 
 
