@@ -2,7 +2,8 @@
 
 Each function is finite, and has a finite derivative, everywhere on the real line,
 including the points where the naive expression is singular (0 for ``sqrt``, ``abs``,
-``x**1.5``). The double-``where`` pattern keeps NaN out of the unused branch's gradient.
+``x**1.5``). The double-``where`` pattern keeps NaN out of the unused branch's gradient;
+``undefined_unless`` is its counterpart for a value that is genuinely undefined.
 """
 
 import jax.numpy as jnp
@@ -46,3 +47,13 @@ def smoothstep(t):
     """C1 ramp from 0 (t <= 0) to 1 (t >= 1): ``3t^2 - 2t^3`` on [0, 1]."""
     t = jnp.clip(t, 0.0, 1.0)
     return t * t * (3.0 - 2.0 * t)
+
+
+def undefined_unless(ok, value, carrier):
+    """``value`` where ``ok``, NaN elsewhere, and never a finite derivative of the NaN: a
+    caller that uses the undefined value (its cotangent is NaN, e.g. through log) gets a NaN
+    gradient, while one that ignores it (zero cotangent) is unaffected. ``carrier`` is any
+    finite quantity computed from the same inputs: 0·carrier adds nothing forward but carries
+    the NaN cotangent back to them (the double ``where`` alone would drop it and leave a finite,
+    meaningless gradient)."""
+    return jnp.where(ok, value, jnp.nan) + 0.0 * carrier

@@ -198,19 +198,29 @@ def numpy_linear_frf(s, freqs, force_rms, band_hz, iterations, method="loop"):
 
 
 def numpy_half_power_fit(freqs, frf, f_lo, f_hi, level=0.5):
-    """``pdjax.model.frf.half_power_fit`` (accelerance) in NumPy: the same weighted quadratic fit."""
+    """``pdjax.model.frf.half_power_fit`` (accelerance) in NumPy: the same smooth line weights
+    (soft peak, sigmoid thresholds) and weighted quadratic fit."""
+    from pdjax.model.frf import LEVEL_WIDTH, NEAR_LINES, NEAR_WIDTH, PEAK_TEMPERATURE
+
+    def sigmoid(x):
+        return 0.5 * (1.0 + np.tanh(0.5 * x))
+
     w = 2.0 * math.pi * freqs
     receptance = np.abs(frf) / np.where(w > 0, w, 1.0) ** 2
     band = (freqs >= f_lo) & (freqs <= f_hi)
-    p = int(np.argmax(np.where(band, receptance, 0.0)))
-    peak = receptance[p]
-    use = band & ((receptance >= level * peak) | (np.abs(np.arange(freqs.size) - p) <= 2))
+    r = receptance[band]
+    logit = np.log(r) / PEAK_TEMPERATURE
+    share = np.exp(logit - logit.max())
+    share /= share.sum()
+    peak, centre = share @ r, share @ np.arange(r.size)
+    relative = r / peak
+    distance = np.sqrt((np.arange(r.size) - centre) ** 2 + NEAR_WIDTH**2)
+    use = 1.0 - (1.0 - sigmoid((relative - level) / LEVEL_WIDTH)) * (1.0 - sigmoid((NEAR_LINES - distance) / NEAR_WIDTH))
     top = freqs[band].max()
-    x = (freqs[use] / top) ** 2
-    y = peak**2 / receptance[use] ** 2
-    root_weight = (receptance[use] / peak) ** 2
+    x = (freqs[band] / top) ** 2
+    root_weight = use * relative**2
     basis = np.stack([x**2, x, np.ones_like(x)], axis=-1) * root_weight[:, None]
-    a, b, c = np.linalg.lstsq(basis, y * root_weight, rcond=None)[0]
+    a, b, c = np.linalg.lstsq(basis, root_weight / relative**2, rcond=None)[0]
     if not (a > 0 and c > 0):
         return math.nan, math.nan
     zeta2, f_n = 0.5 * (1.0 + b / (2.0 * math.sqrt(a * c))), top * (c / a) ** 0.25

@@ -1,14 +1,17 @@
 """From response to damping, as the experiment did: H1 FRF, half-power bandwidth, ring-down.
 
-All functions are jnp and differentiable in the signal values (line selection is piecewise
-constant; the interpolated crossings carry the gradient).
+All functions are jnp and differentiable in the signal values (``half_power``'s line selection
+is piecewise constant, its interpolated crossings carry the gradient; ``half_power_fit``'s
+selection is smooth).
 """
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 from pdjax._linalg import lstsq3
+from pdjax._smooth import undefined_unless
 from pdjax._validate import PdjaxInputError, check_range
 
 _POWERS = {"displacement": 0, "velocity": 1, "acceleration": 2}
@@ -100,43 +103,65 @@ def half_power(freqs, frf, f_lo, f_hi):
     return f_n, zeta
 
 
+#: Smooth line selection of ``half_power_fit``: the soft peak's temperature in ln|H| (lines
+#: within a few % of the top share the peak), the width of the half-power threshold in |H|/peak,
+#: and of the window of lines around the peak, in lines. Each is a fraction of the quantity it
+#: smooths, so a line entering the fit changes ζ gradually, never by a jump (docs/MODEL.md §19).
+PEAK_TEMPERATURE = 0.02
+LEVEL_WIDTH = 0.02
+NEAR_LINES, NEAR_WIDTH = 2.5, 0.25
+
+
 def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
     """Half-power damping of a least-squares single-mode fit to |frf| inside [f_lo, f_hi].
 
     For one mode the inverse squared receptance is a quadratic in f²:
     1/|H_x|² ∝ f⁴ − 2f_n²(1 − 2ζ²) f² + f_n⁴. It is fitted by weighted linear least squares
     (weights |H_x|⁴, so every line counts alike) to the lines within ``level`` of the peak
-    (at least the five lines around it),
-    giving f_n and ζ of the fitted resonance, whose half-power bandwidth is 2ζf_n. Robust to
-    the line-to-line scatter a non-linear (impacting) response puts in an H1 estimate, where
-    line crossings (``half_power``) pick noise dips. ``kind`` says what ``frf`` is
-    (accelerance and mobility are divided by (2πf)² or 2πf first). **Returns** ``(f_n, zeta)``,
-    both NaN where the fitted quadratic has no resonance in the band (not a, c > 0 with
-    0 < ζ < 1 and f_lo ≤ f_n ≤ f_hi): at a mode's node, or in a band holding only a
-    neighbour's flank, the fit otherwise returns ζ ≈ 0 or ≥ 1. The gradient of a resolved
-    fit is finite (double ``where``); callers check ``jnp.isfinite``.
+    (at least the five lines around it), giving f_n and ζ of the fitted resonance, whose
+    half-power bandwidth is 2ζf_n. Robust to the line-to-line scatter a non-linear
+    (impacting) response puts in an H1 estimate, where line crossings (``half_power``) pick
+    noise dips. ``kind`` says what ``frf`` is (accelerance and mobility are divided by (2πf)²
+    or 2πf first).
+
+    The selection is smooth, so that ζ is a smooth function of whatever the FRF depends on:
+    the peak is a soft maximum (``PEAK_TEMPERATURE``), and a line's weight rises through
+    ``level`` over ``LEVEL_WIDTH`` and through the window of ``NEAR_LINES`` lines around the
+    soft peak over ``NEAR_WIDTH`` lines, instead of switching as it crosses them.
+
+    **Returns** ``(f_n, zeta)``, both NaN where the fitted quadratic has no resonance in the
+    band (not a, c > 0 with 0 < ζ < 1 and f_lo ≤ f_n ≤ f_hi): at a mode's node, or in a band
+    holding only a neighbour's flank, the fit otherwise returns ζ ≈ 0 or ≥ 1. The gradient of
+    a resolved fit is finite, and NaN where the fit is (``_smooth.undefined_unless``): an
+    unresolved mode never passes on a finite gradient. Callers check ``jnp.isfinite``.
     """
     power = _power(kind)
     w = 2.0 * math.pi * freqs
     receptance = jnp.abs(frf) / jnp.where(w > 0, w, 1.0) ** power
     band = (freqs >= f_lo) & (freqs <= f_hi)
-    p = jnp.argmax(jnp.where(band, receptance, 0.0))
-    peak = receptance[p]
-    # lines above `level` of the peak, and never fewer than the five around it (a sharp
-    # peak may have a single line above half power)
-    near = jnp.abs(jnp.arange(freqs.shape[0]) - p) <= 2
-    use = band & ((receptance >= level * peak) | near)
+    index = jnp.arange(freqs.shape[0], dtype=receptance.dtype)
+    log_r = jnp.log(jnp.where(band & (receptance > 0), receptance, 1.0))
+    share = jax.nn.softmax(jnp.where(band, log_r / PEAK_TEMPERATURE, -jnp.inf))
+    peak = jnp.sum(share * jnp.where(band, receptance, 0.0))  # soft maximum (≤ the top line)
+    centre = jnp.sum(share * index)  # its line, fractional
+    relative = jnp.where(band, receptance, 0.0) / peak
+    above = jax.nn.sigmoid((relative - level) / LEVEL_WIDTH)
+    distance = jnp.sqrt((index - centre) ** 2 + NEAR_WIDTH**2)  # smooth |i - centre|
+    near = jax.nn.sigmoid((NEAR_LINES - distance) / NEAR_WIDTH)
+    use = jnp.where(band, 1.0 - (1.0 - above) * (1.0 - near), 0.0)
     x = (freqs / jnp.where(band, freqs, 1.0).max()) ** 2  # scaled f², conditioning
-    y = 1.0 / jnp.where(use, receptance, 1.0) ** 2 * peak**2
-    root_weight = jnp.where(use, (receptance / peak) ** 2, 0.0)  # √(weights), no √0 in the tangent
+    y = 1.0 / jnp.where(band, relative, 1.0) ** 2
+    root_weight = use * relative**2  # √(weights)
     basis = jnp.stack([x**2, x, jnp.ones_like(x)], axis=-1) * root_weight[:, None]
     a, b, c = lstsq3(basis, y * root_weight)  # plain XLA: no LAPACK call to wedge a batched fit
+    carrier = a + b + c
     ok = (a > 0) & (c > 0)
     a, c = jnp.where(ok, a, 1.0), jnp.where(ok, c, 1.0)
     zeta2 = 0.5 * (1.0 + b / (2.0 * jnp.sqrt(a * c)))
     f_n = jnp.where(band, freqs, 1.0).max() * (c / a) ** 0.25
     ok = ok & (zeta2 > 0) & (zeta2 < 1) & (f_n >= f_lo) & (f_n <= f_hi)
-    return jnp.where(ok, f_n, jnp.nan), jnp.where(ok, jnp.sqrt(jnp.where(ok, zeta2, 0.25)), jnp.nan)
+    return (undefined_unless(ok, f_n, carrier),
+            undefined_unless(ok, jnp.sqrt(jnp.where(ok, zeta2, 0.25)), carrier))
 
 
 def ring_down(signal, sample_rate, f_lo, f_hi, upper=0.5, lower=0.01, window=None):

@@ -262,3 +262,47 @@ def test_half_power_fit_recovers_well_separated_modes(fit_modes, f1, ratios, log
             assert 0.0 <= estimate[k] < 1.0, (k, estimate[k], zeta[k], eps[k])
         if eps[k] <= 0.01:
             assert abs(estimate[k] / zeta[k] - 1.0) < 0.02, (k, estimate[k], zeta[k], eps[k])
+
+
+@pytest.fixture(scope="module")
+def peak_zeta():
+    """ln ζ of the mode at ``f_n`` read on fixed 1 Hz lines beside a neighbour at 1150 Hz (whose
+    flank makes the single-mode fit inexact, so the lines used matter), and its f_n-derivative."""
+    freqs = jnp.arange(900.0, 1101.0, 1.0)
+
+    def zeta(f_n, z):
+        omega = 2 * math.pi * jnp.stack([f_n, jnp.asarray(1150.0)])
+        h = modal_frf(freqs, omega, jnp.stack([z, jnp.asarray(0.02)]), jnp.ones(2), jnp.ones(2))
+        return jnp.log(half_power_fit(freqs, h, 950.0, 1050.0)[1])
+
+    return jax.jit(zeta), jax.jit(jax.grad(zeta))
+
+
+@pytest.mark.parametrize("z", [2e-3, 1e-2])
+def test_half_power_fit_is_smooth_as_the_peak_crosses_the_lines(peak_zeta, z):
+    """A resonance moving across fixed lines: central differences of its fitted ln ζ converge to
+    the autodiff derivative as the step shrinks (0.03 and 0.003 line), as a smooth function's do.
+    A jump where a line enters or leaves the fit makes them diverge instead, as 1/step (the hard
+    line selection: errors 0.13 and 1.2 per Hz here, against slopes of ~0.015 per Hz)."""
+    value, slope = peak_zeta
+    for f_n in np.linspace(1000.0, 1002.0, 41):
+        g = float(slope(f_n, z))
+        for h, tol in ((0.03, 1e-3), (0.003, 1e-4)):
+            fd = (float(value(f_n + h, z)) - float(value(f_n - h, z))) / (2 * h)
+            assert abs(fd - g) <= tol, (f_n, h, fd, g)
+
+
+def test_an_unresolved_mode_passes_on_no_finite_gradient():
+    """A band holding only a neighbour's flank: ζ is NaN and so is the gradient of anything that
+    uses it (log ζ), while a function of the resolved mode alone keeps a finite gradient."""
+    freqs = jnp.arange(100.0, 3000.0, 1.0)
+
+    def zetas(z):
+        h = modal_frf(freqs, 2 * math.pi * jnp.array([500.0, 2000.0]), z, jnp.ones(2), jnp.ones(2))
+        return jnp.stack([half_power_fit(freqs, h, 400.0, 600.0)[1], half_power_fit(freqs, h, 1000.0, 1400.0)[1]])
+
+    z = jnp.array([0.01, 0.01])
+    assert np.isfinite(float(zetas(z)[0])) and np.isnan(float(zetas(z)[1]))
+    assert np.all(np.isnan(np.asarray(jax.grad(lambda z: jnp.sum(jnp.log(zetas(z))))(z))))
+    g = np.asarray(jax.grad(lambda z: jnp.log(zetas(z)[0]))(z))
+    assert np.all(np.isfinite(g)) and abs(g[0] * 0.01 - 1.0) < 0.05  # d ln ζ̂ / d ln ζ ≈ 1
