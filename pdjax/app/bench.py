@@ -215,12 +215,13 @@ def numpy_half_power_fit(freqs, frf, f_lo, f_hi, level=0.5):
     peak, centre = share @ r, share @ np.arange(r.size)
     relative = r / peak
     distance = np.sqrt((np.arange(r.size) - centre) ** 2 + NEAR_WIDTH**2)
-    use = 1.0 - (1.0 - sigmoid((relative - level) / LEVEL_WIDTH)) * (1.0 - sigmoid((NEAR_LINES - distance) / NEAR_WIDTH))
+    above, near = sigmoid((relative - level) / LEVEL_WIDTH), sigmoid((NEAR_LINES - distance) / NEAR_WIDTH)
+    use = 1.0 - (1.0 - above) * (1.0 - near)
     top = freqs[band].max()
     x = (freqs[band] / top) ** 2
     root_weight = use * relative**2
     basis = np.stack([x**2, x, np.ones_like(x)], axis=-1) * root_weight[:, None]
-    a, b, c = np.linalg.lstsq(basis, root_weight / relative**2, rcond=None)[0]
+    a, b, c = np.linalg.lstsq(basis, use, rcond=None)[0]  # y·√w with y = 1/relative², √w = use·relative²
     if not (a > 0 and c > 0):
         return math.nan, math.nan
     zeta2, f_n = 0.5 * (1.0 + b / (2.0 * math.sqrt(a * c))), top * (c / a) ** 0.25

@@ -417,10 +417,11 @@ def _closure(args):
         raise PdjaxInputError(f"--force-rms = {args.force_rms:g} N needs --refit (the shipped fit is at "
                               f"{granular_record()['force_rms_n']:g} N RMS)")
     if args.refit:
-        from pdjax.tasks import amplitude, closure_fit
+        from pdjax.model.excitation import FORCE_RANGE
+        from pdjax.tasks import closure_fit
 
         level = closure_fit.TEST_LEVEL_N if args.force_rms is None else args.force_rms
-        check_range(level, "--force-rms", *amplitude.LEVEL_RANGE, unit="N RMS")
+        check_range(level, "--force-rms", *FORCE_RANGE, unit="N RMS")
         check_range(args.steps, "--steps", 1, 100, unit="steps")
         if os.path.isdir(args.out):
             raise PdjaxInputError(f"--out = {args.out!r} is a folder: name the record's file (.json)")

@@ -26,7 +26,6 @@ from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, specimen_kwargs
 
 #: Default levels: random force RMS over 0–6.4 kHz, N (8 log-spaced over 0.1–30 N).
 DEFAULT_LEVELS = tuple(float(x) for x in np.geomspace(0.1, 30.0, 8))
-LEVEL_RANGE = FORCE_RANGE  # N
 
 
 def _system(structure, bed, closure):
@@ -57,7 +56,7 @@ def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS
         raise PdjaxInputError(f"structure = {structure!r} is not one of {', '.join(map(repr, paper.SPECIMENS))}")
     if material not in PARTICLE_MATERIALS:
         raise PdjaxInputError(f"material = {material!r} is not one of {', '.join(sorted(PARTICLE_MATERIALS))}")
-    levels = [float(check_range(x, "force level", *LEVEL_RANGE, unit="N")) for x in levels]
+    levels = [float(check_range(x, "force level", *FORCE_RANGE, unit="N")) for x in levels]
     if len(levels) < 2:
         raise PdjaxInputError(f"levels = {levels} needs at least 2 force levels")
     closure = load_granular() if closure is None else closure
