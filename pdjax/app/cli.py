@@ -151,6 +151,7 @@ def _damping(args):
         result = damping(system, "frf", count, point - 1, bands, force_rms=level, resolution_hz=args.resolution_hz,
                          averages=args.averages, method=args.method, peak=args.peak, seed=args.seed)
     f, z = (np.asarray(a) for a in result)
+    weight = None if result.point_weight is None else np.asarray(result.point_weight)
     route = result.route
     bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
     if bad and not protocol.arrangements:
@@ -166,8 +167,8 @@ def _damping(args):
     out = {
         "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
         "particle_mass_kg": float(system.particle_mass),
-        "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k]) if np.isfinite(z[k]) else None}
-                  for k in range(len(z))],
+        "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k]) if np.isfinite(z[k]) else None,
+                   "point_weight": None if weight is None else float(weight[k])} for k in range(len(z))],
         "route": route, "material": args.material, "calibrated": not args.uncalibrated,
         "closure": args.closure, "force_rms_n": float(level),
     }
@@ -185,7 +186,11 @@ def _damping(args):
     print(f"{'mode':>4} {'f (Hz)':>9} {'zeta':>9}")
     for m in out["modes"]:
         zeta = "unresolved" if m["zeta"] is None else f"{m['zeta']:9.5f}"
-        print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {zeta:>9}")
+        own = m["point_weight"] is not None and m["point_weight"] < 1.0
+        print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {zeta:>9}" + (" *" if own else ""))
+    if any(m["point_weight"] is not None and m["point_weight"] < 1.0 for m in out["modes"]):
+        print("* no clear peak at the measurement point (the beds damp the mode into a flank): zeta from the "
+              "mode's own coordinate, in part or in full (point_weight in --json; docs/MODEL.md §8)")
 
 
 def _simulate(args):

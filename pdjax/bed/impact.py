@@ -24,7 +24,7 @@ from jaxtyping import Array, Float
 from pdjax._smooth import safe_pow, softplus
 from pdjax._validate import check_range
 from pdjax.bed.material import Material
-from pdjax.bed.packing import Hole, ParticleBed, chord_width, fill_height, particle_mass
+from pdjax.bed.packing import Hole, ParticleBed, fill_height, particle_mass, wetted_angle
 
 #: Default contact smoothing length, m: well below the ~1e-8 m vibration amplitudes and
 #: Hertz penetrations of the paper's beam (docs/MODEL.md).
@@ -165,15 +165,13 @@ def wall_contacts(u, v, gap, stiffness, damping, smoothing):
 def wall_contact_count(bed: ParticleBed, hole: Hole, count: int):
     """Particle–wall contacts carried by one of ``count`` equivalent spheres (dimensionless).
 
-    The bed wets the arc R·α of the wall (α the filled segment's central angle) over
+    The bed wets the arc R·α of the wall (α the filled segment's central angle,
+    ``packing.wetted_angle``: finite slope at full packing) over
     ``fill_length``/count; particles of diameter d cover that area at the bed's solid
     fraction ψ: n = ψ R α ℓ / (count π d²/4). With each contact Hertzian (k_c ∝ E*√d) the
     sphere's stiffness n k_c scales as d^{-3/2} (docs/MODEL.md, "Bed contact stiffness").
     """
-    height = fill_height(bed.packing, hole.radius)
-    # α/2 = atan2(b/2, R − H): finite derivatives at Θ → 1 where acos(1 − H/R) has none.
-    half_angle = jnp.arctan2(0.5 * chord_width(height, hole.radius), hole.radius - height)
-    area = hole.radius * 2.0 * half_angle * hole.fill_length / count
+    area = hole.radius * wetted_angle(bed.packing) * hole.fill_length / count
     return bed.filling_ratio * area / (0.25 * math.pi * bed.diameter**2)
 
 

@@ -153,31 +153,71 @@ def _segment_angle(packing):
     return 0.5 * (lo + hi)
 
 
+#: Packing deficit 1 − Θ within which the geometry is regularised (``wetted_angle``).
+ARC_SMOOTHING = 1e-3
+
+
+def _deficit_terms(u):
+    """s² = (u/ε)², e = exp(−s²) and q = (1 − e)/s² (→ 1 as u → 0) of the regularised deficit
+    g(u) = u(1 − e) = u s² q: g ≈ u³/ε² near full packing, g = u (to rounding) above 27ε."""
+    x = (u / ARC_SMOOTHING) ** 2
+    tiny = x < 1e-8
+    q = jnp.where(tiny, 1.0 - 0.5 * x, -jnp.expm1(-jnp.where(tiny, 1.0, x)) / jnp.where(tiny, 1.0, x))
+    return x, jnp.exp(-x), q
+
+
 @jax.custom_jvp
+def _wetted_angle(packing):
+    # above half full, the dry arc β = 2π − α solves the same equation at the regularised deficit;
+    # bisected as β, a small β keeps its relative precision
+    u = 1.0 - packing
+    x, _, q = _deficit_terms(u)
+    upper = 2.0 * math.pi - _segment_angle(u * x * q)
+    return jnp.where(packing > 0.5, upper, _segment_angle(packing))
+
+
+@_wetted_angle.defjvp
+def _wetted_angle_jvp(primals, tangents):
+    (packing,), (d_packing,) = primals, tangents
+    alpha = _wetted_angle(packing)
+    x, e, q = _deficit_terms(1.0 - packing)
+    # dα/dΘ = 2π g'/(1 − cos β), g' = s²(q + 2e) (g' = 1 at and below half full, β = α there);
+    # for small β, 1 − cos β → β²/2 and β → (12πg)^{1/3}, so dα/dΘ → 4π g'/(12πg)^{2/3}
+    # = 4π ε^{-2/3}(q + 2e)/(q^{2/3}(12π)^{2/3}): (12π)^{1/3} ε^{-2/3} at Θ = 1
+    upper = packing > 0.5
+    beta = jnp.where(upper, 2.0 * math.pi - alpha, alpha)
+    small = upper & (beta < 1e-3)
+    g_prime = jnp.where(upper, x * (q + 2.0 * e), 1.0)
+    exact = math.pi * g_prime / jnp.sin(0.5 * jnp.where(small, 1.0, beta)) ** 2
+    limit = (4.0 * math.pi * ARC_SMOOTHING ** (-2.0 / 3.0) * (q + 2.0 * e) / q ** (2.0 / 3.0)
+             / (12.0 * math.pi) ** (2.0 / 3.0))
+    return alpha, jnp.where(small, limit, exact) * d_packing
+
+
+def wetted_angle(packing):
+    """Central angle α of the wall arc the bed wets at packing Θ (rad): (α − sin α)/2π = Θ.
+
+    The exact arc has dα/dΘ ∝ (1 − Θ)^{-2/3}, infinite at full packing (and so the fill
+    height's, ∝ (1 − Θ)^{-1/3}). Within about ``ARC_SMOOTHING`` = ε of full the packing
+    deficit u = 1 − Θ is taken as u(1 − exp(−u²/ε²)) (≈ u³/ε²), so the arc is 2π at Θ = 1
+    with a finite slope, (12π)^{1/3} ε^{-2/3} ≈ 335 rad per unit Θ, and is the exact one, to
+    rounding, below Θ = 1 − 27ε = 0.973 (docs/MODEL.md §2). Differentiable (implicit
+    derivative, ``jax.custom_jvp``)."""
+    packing = check_range(packing, "packing ratio Theta", 0.0, 1.0, lo_open=True)
+    return _wetted_angle(jnp.asarray(packing, jnp.float64))
+
+
 def _fill_height(packing, radius):
-    alpha = _segment_angle(packing)
-    return radius * (1.0 - jnp.cos(0.5 * alpha))
-
-
-@_fill_height.defjvp
-def _fill_height_jvp(primals, tangents):
-    packing, radius = primals
-    d_packing, d_radius = tangents
-    height = _fill_height(packing, radius)
-    # Implicit differentiation of Θ πR² = A(H, R): dA/dH = b(H), dA/dR|_H = 2πRΘ·(∂…) —
-    # via homogeneity A(H, R) = R² a(H/R): H scales with R at fixed Θ, so ∂H/∂R = H/R.
-    # dH/dΘ = πR²/b(H) is +∞ at Θ = 1 (zero chord at the top); the chord is floored at
-    # 1e-4·2R so the derivative stays finite there (docs/MODEL.md, "Fill height").
-    b = chord_width(height, radius)
-    b_safe = jnp.sqrt(b**2 + (2e-4 * radius) ** 2)
-    return height, math.pi * radius**2 / b_safe * d_packing + height / radius * d_radius
+    return radius * (1.0 - jnp.cos(0.5 * _wetted_angle(packing)))
 
 
 def fill_height(packing, radius):
     """Fill height H of a horizontal circular hole of ``radius`` (m) at packing ratio Θ.
 
     Inverts the circular-segment area Θ = (α − sin α)/2π, H = R(1 − cos(α/2)), exactly
-    (bisection to machine precision) with an implicit-function derivative. Metres.
+    (bisection to machine precision) with an implicit-function derivative, dH/dΘ = πR²/b(H);
+    within ``ARC_SMOOTHING`` of full packing, at the regularised deficit of ``wetted_angle``
+    (so dH/dΘ is finite, 0 at Θ = 1). Metres.
     """
     packing = check_range(packing, "packing ratio Theta", 0.0, 1.0, lo_open=True)
     packing, radius = jnp.broadcast_arrays(packing, jnp.asarray(radius, jnp.float64))

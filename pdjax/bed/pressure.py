@@ -51,6 +51,13 @@ def vertical_pressure(depth, surface_depth, radius, bulk_density, wall_friction,
     return bulk_density * acceleration * below * ratio
 
 
+def _angle(depth, radius):
+    """φ with depth h = R(1 − cos φ), as atan2(√(h(2R − h)), R − h): a finite derivative at the
+    top and bottom of the hole (h = 0, 2R; acos(1 − h/R) has an infinite one), clipped to [0, π]."""
+    h = jnp.clip(depth, 0.0, 2.0 * radius)
+    return jnp.arctan2(safe_sqrt(h * (2.0 * radius - h)), radius - h)
+
+
 def vertical_pressure_ode(depth, surface_depth, radius, bulk_density, wall_friction, pressure_coefficient,
                           acceleration=GRAVITY):
     """Exact solution of eq. (6') in closed form, Pa.
@@ -62,8 +69,7 @@ def vertical_pressure_ode(depth, surface_depth, radius, bulk_density, wall_frict
     P(2R) = ρ_b a R [1 + (cos φ0 − k sin φ0) e^{−k(π − φ0)}]/(1 + k²) > 0.
     """
     k = pressure_coefficient * wall_friction
-    phi = jnp.arccos(jnp.clip(1.0 - depth / radius, -1.0, 1.0))
-    phi0 = jnp.arccos(jnp.clip(1.0 - surface_depth / radius, -1.0, 1.0))
+    phi, phi0 = _angle(depth, radius), _angle(surface_depth, radius)
     dphi = jnp.maximum(phi - phi0, 0.0)
     phi = phi0 + dphi
     p = (k * jnp.sin(phi) - jnp.cos(phi)) - (k * jnp.sin(phi0) - jnp.cos(phi0)) * jnp.exp(-k * dphi)
@@ -79,7 +85,7 @@ def integrate_pressure_ode(surface_depth, radius, bulk_density, wall_friction, p
     points each, from h0 to 2R, in m and Pa.
     """
     k = pressure_coefficient * wall_friction
-    phi0 = jnp.arccos(jnp.clip(1.0 - surface_depth / radius, -1.0, 1.0))
+    phi0 = _angle(surface_depth, radius)
     phis = phi0 + (math.pi - phi0) * jnp.linspace(0.0, 1.0, num)
     weight = bulk_density * acceleration * radius
 

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from pdjax._linalg import lstsq3
-from pdjax._smooth import undefined_unless
+from pdjax._smooth import smoothstep, undefined_unless
 from pdjax._validate import PdjaxInputError, check_range
 
 _POWERS = {"displacement": 0, "velocity": 1, "acceleration": 2}
@@ -112,6 +112,35 @@ LEVEL_WIDTH = 0.02
 NEAR_LINES, NEAR_WIDTH = 2.5, 0.25
 
 
+def _single_mode_fit(freqs, frf, f_lo, f_hi, level, kind):
+    """The least-squares fit of ``half_power_fit``: (f_n, ζ², whether the fitted quadratic is
+    positive definite, a finite carrier), f_n and ζ² finite everywhere (safe values where not)."""
+    power = _power(kind)
+    w = 2.0 * math.pi * freqs
+    receptance = jnp.abs(frf) / jnp.where(w > 0, w, 1.0) ** power
+    band = (freqs >= f_lo) & (freqs <= f_hi)
+    index = jnp.arange(freqs.shape[0], dtype=receptance.dtype)
+    log_r = jnp.log(jnp.where(band & (receptance > 0), receptance, 1.0))
+    share = jax.nn.softmax(jnp.where(band, log_r / PEAK_TEMPERATURE, -jnp.inf))
+    peak = jnp.sum(share * jnp.where(band, receptance, 0.0))  # soft maximum (≤ the top line)
+    centre = jnp.sum(share * index)  # its line, fractional
+    relative = jnp.where(band, receptance, 0.0) / peak
+    above = jax.nn.sigmoid((relative - level) / LEVEL_WIDTH)
+    distance = jnp.sqrt((index - centre) ** 2 + NEAR_WIDTH**2)  # smooth |i - centre|
+    near = jax.nn.sigmoid((NEAR_LINES - distance) / NEAR_WIDTH)
+    use = jnp.where(band, 1.0 - (1.0 - above) * (1.0 - near), 0.0)
+    x = (freqs / jnp.where(band, freqs, 1.0).max()) ** 2  # scaled f², conditioning
+    # y = 1/relative² at weights |H|⁴ (every line alike) times the selection: √w = use·relative², y·√w = use
+    basis = jnp.stack([x**2, x, jnp.ones_like(x)], axis=-1) * (use * relative**2)[:, None]
+    a, b, c = lstsq3(basis, use)  # plain XLA: no LAPACK call to wedge a batched fit
+    carrier = a + b + c
+    definite = (a > 0) & (c > 0)
+    a, c = jnp.where(definite, a, 1.0), jnp.where(definite, c, 1.0)
+    zeta2 = 0.5 * (1.0 + b / (2.0 * jnp.sqrt(a * c)))
+    f_n = jnp.where(band, freqs, 1.0).max() * (c / a) ** 0.25
+    return f_n, zeta2, definite, carrier
+
+
 def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
     """Half-power damping of a least-squares single-mode fit to |frf| inside [f_lo, f_hi].
 
@@ -133,35 +162,46 @@ def half_power_fit(freqs, frf, f_lo, f_hi, level=0.5, kind="acceleration"):
     band (not a, c > 0 with 0 < ζ < 1 and f_lo ≤ f_n ≤ f_hi): at a mode's node, or in a band
     holding only a neighbour's flank, the fit otherwise returns ζ ≈ 0 or ≥ 1. The gradient of
     a resolved fit is finite, and NaN where the fit is (``_smooth.undefined_unless``): an
-    unresolved mode never passes on a finite gradient. Callers check ``jnp.isfinite``.
+    unresolved mode never passes on a finite gradient. Callers check ``jnp.isfinite``
+    (``blended_fit`` hands such a mode over to another estimate).
     """
-    power = _power(kind)
-    w = 2.0 * math.pi * freqs
-    receptance = jnp.abs(frf) / jnp.where(w > 0, w, 1.0) ** power
-    band = (freqs >= f_lo) & (freqs <= f_hi)
-    index = jnp.arange(freqs.shape[0], dtype=receptance.dtype)
-    log_r = jnp.log(jnp.where(band & (receptance > 0), receptance, 1.0))
-    share = jax.nn.softmax(jnp.where(band, log_r / PEAK_TEMPERATURE, -jnp.inf))
-    peak = jnp.sum(share * jnp.where(band, receptance, 0.0))  # soft maximum (≤ the top line)
-    centre = jnp.sum(share * index)  # its line, fractional
-    relative = jnp.where(band, receptance, 0.0) / peak
-    above = jax.nn.sigmoid((relative - level) / LEVEL_WIDTH)
-    distance = jnp.sqrt((index - centre) ** 2 + NEAR_WIDTH**2)  # smooth |i - centre|
-    near = jax.nn.sigmoid((NEAR_LINES - distance) / NEAR_WIDTH)
-    use = jnp.where(band, 1.0 - (1.0 - above) * (1.0 - near), 0.0)
-    x = (freqs / jnp.where(band, freqs, 1.0).max()) ** 2  # scaled f², conditioning
-    y = 1.0 / jnp.where(band, relative, 1.0) ** 2
-    root_weight = use * relative**2  # √(weights)
-    basis = jnp.stack([x**2, x, jnp.ones_like(x)], axis=-1) * root_weight[:, None]
-    a, b, c = lstsq3(basis, y * root_weight)  # plain XLA: no LAPACK call to wedge a batched fit
-    carrier = a + b + c
-    ok = (a > 0) & (c > 0)
-    a, c = jnp.where(ok, a, 1.0), jnp.where(ok, c, 1.0)
-    zeta2 = 0.5 * (1.0 + b / (2.0 * jnp.sqrt(a * c)))
-    f_n = jnp.where(band, freqs, 1.0).max() * (c / a) ** 0.25
+    f_n, zeta2, ok, carrier = _single_mode_fit(freqs, frf, f_lo, f_hi, level, kind)
     ok = ok & (zeta2 > 0) & (zeta2 < 1) & (f_n >= f_lo) & (f_n <= f_hi)
     return (undefined_unless(ok, f_n, carrier),
             undefined_unless(ok, jnp.sqrt(jnp.where(ok, zeta2, 0.25)), carrier))
+
+
+#: ``blended_fit``'s hand-over: the point fit counts fully up to ζ = ``HANDOVER_ZETA[0]`` and
+#: not at all from ``HANDOVER_ZETA[1]`` (short of 1/√2, where the fitted quadratic loses its
+#: minimum: the peak has become a flank), smoothly in ln ζ; and fully from ``HANDOVER_LINES``
+#: lines inside its band's edges.
+HANDOVER_ZETA = (0.2, 0.5)
+HANDOVER_LINES = 8.0
+
+
+def blended_fit(freqs, frf, f_lo, f_hi, fallback, level=0.5, kind="acceleration"):
+    """``half_power_fit`` where its resonance is clearly resolved, ``fallback`` = (f, ζ) where it
+    is not, handed over smoothly: the fit's weight w falls from 1 to 0 as its ζ rises through
+    ``HANDOVER_ZETA`` (a resonance widening into a flank: 1/|H|² loses its minimum at
+    ζ = 1/√2) and as its f_n comes within ``HANDOVER_LINES`` lines of the band's edges, each
+    by a C¹ smoothstep, so ζ stays a smooth function of the FRF where the fit degenerates.
+
+    **Returns** ``(f, zeta, w)``: ``w`` f_fit + (1 − w) f_fallback and the same for ζ, NaN
+    (with a NaN gradient) only where w < 1 and the fallback is undefined."""
+    f_n, zeta2, definite, carrier = _single_mode_fit(freqs, frf, f_lo, f_hi, level, kind)
+    lines = (f_n - f_lo) / (freqs[1] - freqs[0]), (f_hi - f_n) / (freqs[1] - freqs[0])
+    zeta_fit = jnp.sqrt(jnp.clip(zeta2, 1e-12, 1.0))
+    lo, hi = HANDOVER_ZETA
+    weight = jnp.where(definite & (zeta2 > 0), smoothstep(jnp.log(hi / zeta_fit) / math.log(hi / lo))
+                       * smoothstep(zeta2 / 1e-8) * smoothstep(lines[0] / HANDOVER_LINES)
+                       * smoothstep(lines[1] / HANDOVER_LINES), 0.0)
+    f_fit = jnp.clip(f_n, f_lo, f_hi)
+    f_back, zeta_back = fallback
+    known = jnp.isfinite(zeta_back) & jnp.isfinite(f_back)
+    f_back, zeta_back = jnp.where(known, f_back, f_fit), jnp.where(known, zeta_back, zeta_fit)
+    ok = (weight >= 1.0) | known
+    blend = (weight * f_fit + (1.0 - weight) * f_back, weight * zeta_fit + (1.0 - weight) * zeta_back)
+    return undefined_unless(ok, blend[0], carrier), undefined_unless(ok, blend[1], carrier), weight
 
 
 def ring_down(signal, sample_rate, f_lo, f_hi, upper=0.5, lower=0.01, window=None):

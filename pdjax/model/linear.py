@@ -347,8 +347,15 @@ def linear_frf(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_B
     0–``band_hz`` Hz (white); ``iterations`` of the shear linearisation's fixed point;
     ``spectral`` (static) solves the lines by eigen-expansion (``modal_response``).
     """
+    return linear_responses(sys, freqs, force_rms, band_hz, iterations, spectral)[0]
+
+
+def linear_responses(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6,
+                     spectral=False):
+    """``linear_frf``'s accelerance (points, lines) and the modal displacements per unit force
+    x_q (lines, modes) it is made of, from one solve."""
     w, xq, *_ = modal_response(sys, freqs, force_rms, band_hz, iterations, spectral)
-    return _accelerance(sys, w, xq)
+    return _accelerance(sys, w, xq), xq
 
 
 def linear_dissipation(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=6):

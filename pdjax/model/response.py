@@ -16,8 +16,8 @@ import jax.numpy as jnp
 from pdjax._validate import PdjaxInputError
 from pdjax.model.bands import lines, mode_bands
 from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS, BandLimitedRandom
-from pdjax.model.frf import half_power, half_power_fit, welch_h1
-from pdjax.model.linear import linear_frf
+from pdjax.model.frf import blended_fit, half_power, half_power_fit, welch_h1
+from pdjax.model.linear import linear_responses
 from pdjax.model.simulate import default_max_steps, simulate
 from pdjax.model.system import ModalSystem
 
@@ -28,8 +28,9 @@ class Damping(eqx.Module):
     """Modal damping read from an FRF: per elastic mode ``frequency_hz`` (Hz) and ``zeta``
     (NaN where a band holds no resonance of its own), the FRF (``freqs`` Hz, ``frf``
     accelerance (m/s²)/N at the measurement point, ``coherence`` on the time-domain route),
-    the ``route`` and, on the time-domain route, the simulated ``response``. Unpacks as
-    ``frequency_hz, zeta = result``."""
+    the ``route`` and, on the time-domain route, the simulated ``response``; on the linear
+    route ``point_weight``, per mode the share of the measurement point's fit in the value
+    (``linear_fits``). Unpacks as ``frequency_hz, zeta = result``."""
 
     frequency_hz: jnp.ndarray
     zeta: jnp.ndarray
@@ -37,6 +38,7 @@ class Damping(eqx.Module):
     frf: jnp.ndarray
     coherence: jnp.ndarray | None = None
     response: object = None
+    point_weight: jnp.ndarray | None = None
     route: str = eqx.field(static=True, default="linear")
 
     def __iter__(self):
@@ -75,8 +77,34 @@ def linear_damping(sys: ModalSystem, modes=5, resolution_hz=0.5, measurement=0, 
     """
     bands = mode_bands(sys.elastic_frequencies_hz(modes)) if bands is None else bands
     freqs = lines(bands, resolution_hz)
-    frf = linear_frf(sys, freqs, **kwargs)[measurement]
-    return Damping(*fit_bands(freqs, frf, bands), freqs, frf, route="linear")
+    f, zeta, weight, frf = linear_fits(sys, freqs, bands, measurement, **kwargs)
+    return Damping(f, zeta, freqs, frf[measurement], point_weight=weight, route="linear")
+
+
+def linear_fits(sys: ModalSystem, freqs, bands, measurement=0, **kwargs):
+    """Frequency and ζ of each mode of ``bands`` on the linearised route, the measurement
+    point's fit's share in them, and the accelerance at every point (points, lines).
+
+    Each mode is the half-power fit of the accelerance at point ``measurement`` in its band
+    where that resolves a resonance, and of the mode's own coordinate (its modal
+    displacement per unit force, which no neighbour's flank overlies, in the band widened by
+    half its width each side: the beds can pull a mode below its band) where it does not —
+    a mode the beds damp past having a peak at the point — handed over smoothly
+    (``frf.blended_fit``), so ζ is finite and smooth there too (docs/MODEL.md §8).
+    ``kwargs`` go to ``linear.linear_frf``. Member k of ``bands`` is elastic mode k; members
+    with the same band (a repeated pair) fall back on their coordinates' root-sum-square."""
+    acc, xq = linear_responses(sys, freqs, **kwargs)
+    lo, hi = (jnp.stack([jnp.asarray(x, jnp.float64) for x in b]) for b in bands)
+    # members of one band (a repeated pair) share their coordinates' root-sum-square, as they share the point's fit
+    same = (lo[:, None] == lo[None, :]) & (hi[:, None] == hi[None, :])
+    power = jnp.abs(xq[:, sys.rigid_modes:sys.rigid_modes + lo.shape[0]]) ** 2
+    own = jnp.sqrt(power @ same.T.astype(power.dtype))
+
+    def fallback(k, a, b):  # on its own coordinate a mode's peak dominates: a band half as wide again each side
+        return half_power_fit(freqs, own[:, k], a - 0.5 * (b - a), b + 0.5 * (b - a), kind="displacement")
+
+    out = [blended_fit(freqs, acc[measurement], a, b, fallback(k, a, b)) for k, (a, b) in enumerate(zip(*bands))]
+    return (*(jnp.stack([o[i] for o in out]) for i in range(3)), acc)
 
 
 def frf_damping(sys: ModalSystem, modes=5, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, resolution_hz=1.0,

@@ -90,7 +90,7 @@ def test_damping_json_contract(capsys):
     assert [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
     assert data["pdjax_version"] and data["config"]["packing"] == 0.9 and len(data["config_hash"]) == 16
     for m in data["modes"]:
-        assert set(m) == {"mode", "frequency_hz", "zeta"} and 0.0 < m["zeta"] < 1.0
+        assert set(m) == {"mode", "frequency_hz", "zeta", "point_weight"} and 0.0 < m["zeta"] < 1.0
 
 
 def test_modes_plate_json(capsys):
@@ -147,6 +147,19 @@ def test_damping_linear_route_json(capsys):
     data = json.loads(out)
     assert data["route"] == "linear" and [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
     assert all(0.0 < m["zeta"] < 1.0 for m in data["modes"])
+    assert all(m["point_weight"] == 1.0 for m in data["modes"])
+
+
+def test_a_mode_damped_into_a_flank_comes_from_its_own_coordinate(capsys):
+    """0.2274 mm at Θ = 0.9604: mode 5 has no half-power peak at the point (it used to be null);
+    its ζ comes from its own coordinate, said in the JSON (point_weight 0) and under the table."""
+    code, out, _ = run(capsys, "damping", "--diameter-mm", "0.2274", "--packing", "0.9604", "--json")
+    assert code == 0
+    modes = json.loads(out)["modes"]
+    assert [m["point_weight"] for m in modes] == [1.0, 1.0, 1.0, 1.0, 0.0]
+    assert 0.05 < modes[4]["zeta"] < 0.5
+    code, out, _ = run(capsys, "damping", "--diameter-mm", "0.2274", "--packing", "0.9604")
+    assert code == 0 and "* no clear peak at the measurement point" in out
 
 
 # --------------------------------------------------------------------------- --config, help, version, calibrate

@@ -16,6 +16,7 @@ from scipy.optimize import brentq
 from pdjax._validate import PdjaxInputError
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import (
+    ARC_SMOOTHING,
     PSI_MAX,
     PSI_MIN,
     Hole,
@@ -29,6 +30,7 @@ from pdjax.bed.packing import (
     layer_spacing,
     particle_mass,
     segment_fraction,
+    wetted_angle,
 )
 
 # --------------------------------------------------------------------------- references
@@ -45,6 +47,13 @@ def brentq_height(theta, radius=R):
         return 2.0 * radius
     return brentq(lambda h: segment_area(h, radius) - theta * math.pi * radius**2, 0.0, 2.0 * radius,
                   xtol=1e-18, rtol=4 * np.finfo(float).eps, maxiter=500)
+
+
+def regularised(theta):
+    """The packing the geometry uses: the deficit u = 1 − Θ taken as u(1 − exp(−u²/ε²))."""
+    theta = np.asarray(theta, float)
+    u = 1.0 - theta
+    return np.where(u > 27 * ARC_SMOOTHING, theta, 1.0 - u * -np.expm1(-((u / ARC_SMOOTHING) ** 2)))
 
 
 def eq3_spacing(psi, r):
@@ -171,7 +180,7 @@ def test_particle_bed_accepts_documented_psi_range():
 def test_fill_height_round_trip():
     h = _height_grid(jnp.asarray(THETA_GRID), R)
     back = np.asarray(_fraction_grid(h, R))
-    np.testing.assert_allclose(back, THETA_GRID, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(back, regularised(THETA_GRID), rtol=1e-12, atol=1e-12)
     assert np.all(np.diff(np.asarray(h)) > 0)
 
 
@@ -184,7 +193,7 @@ def test_fill_height_special_values():
 
 def test_fill_height_matches_brentq():
     h = np.asarray(_height_grid(jnp.asarray(THETA_GRID), R))
-    ref = np.array([brentq_height(t) for t in THETA_GRID])
+    ref = np.array([brentq_height(t) for t in regularised(THETA_GRID)])
     np.testing.assert_allclose(h, ref, rtol=1e-10, atol=1e-10 * R)
     # and the other direction: the library's segment fraction against A(H)/πR²
     frac = np.asarray(_fraction_grid(jnp.asarray(ref), R))
@@ -212,9 +221,33 @@ def test_fill_height_grad_vs_fd_and_analytic(theta):
 def test_fill_height_grad_finite_at_ends():
     g = np.asarray(_dheight_grid(jnp.asarray([1e-6, 1.0]), R))
     assert np.all(np.isfinite(g)), g
-    assert np.all(g > 0)
+    assert g[0] > 0
+    assert abs(g[1]) < 1e-12 * R  # the regularised height has its maximum 2R at full packing
     h = np.asarray(_height_grid(jnp.asarray([1e-6, 1.0]), R))
     assert np.all(np.isfinite(h))
+
+
+_angle_grad = jax.jit(jax.vmap(jax.grad(wetted_angle)))
+
+
+def test_wetted_angle_is_the_segment_angle_with_a_finite_slope_at_full_packing():
+    """The arc against acos of scipy's fill height (at the regularised packing, which is Θ itself
+    below 0.97), its slope against 2π/(1 − cos α) there and against central differences at two
+    steps where it is regularised, and the analytic limit (12π)^{1/3} ε^{-2/3} at Θ = 1."""
+    for theta in (0.02, 0.3, 0.7, 0.95, 0.999, 0.99999, 1.0):
+        ref = 2.0 * math.acos(1.0 - brentq_height(float(regularised(theta))) / R)
+        assert float(wetted_angle(theta)) == pytest.approx(ref, rel=1e-9, abs=1e-7)
+    low = np.array([0.02, 0.3, 0.7, 0.95])
+    alpha = np.array([2.0 * math.acos(1.0 - brentq_height(t) / R) for t in low])
+    np.testing.assert_allclose(np.asarray(_angle_grad(jnp.asarray(low))), 2 * math.pi / (1 - np.cos(alpha)), rtol=1e-7)
+    near = np.array([0.99, 0.999, 0.9999, 1.0 - 1e-6])
+    ad = np.asarray(_angle_grad(jnp.asarray(near)))
+    for step in (1e-7, 1e-8):
+        fd = [central_difference(wetted_angle, t, step * min(1.0, (1.0 - t) / 1e-6)) for t in near]
+        np.testing.assert_allclose(ad, fd, rtol=1e-4)
+    limit = (12.0 * math.pi) ** (1.0 / 3.0) * ARC_SMOOTHING ** (-2.0 / 3.0)
+    assert float(_angle_grad(jnp.asarray([1.0]))[0]) == pytest.approx(limit, rel=1e-9)
+    assert np.all(np.isfinite(ad)) and np.all(ad < 1.01 * limit)
 
 
 # --------------------------------------------------------------------------- chord width

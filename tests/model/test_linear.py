@@ -24,22 +24,28 @@ def _small_bed_system(beam, diameter=0.5e-3):
                         shear_nodes=8, pressure_scale=5.0)
 
 
-def test_modes_without_a_peak_at_the_point_are_nan_and_the_rest_differentiable(beam):
-    """At the beam's centre (a node of the antisymmetric modes 2 and 4) their fits find no
-    peak: ζ is NaN, not the fit's ≈ 0 or ≥ 1; modes 1, 3, 5 keep their structural ζ and a
-    finite gradient (`half_power_fit` returns NaN for an unresolved band)."""
+def test_modes_without_a_peak_at_the_point_come_from_their_own_coordinate(beam):
+    """At the beam's centre (a node of the antisymmetric modes 2 and 4) the point's fits find no
+    peak (``half_power_fit`` gives NaN there); the linear route hands those modes over to their
+    own coordinates (weight 0), which recover the structural ζ of every mode, with a finite
+    gradient d ζ̂/d ζ ≈ 1."""
+    from pdjax.model.frf import half_power_fit
+
     bands = mode_bands(modal_system(beam, None, num_modes=5).elastic_frequencies_hz(5))
 
-    def zeta(z):
+    def damping(z):
         sys = modal_system(beam, None, num_modes=5, zeta=z, setup=TestSetup(jnp.asarray(0.01), jnp.asarray([0.25])))
-        return linear_damping(sys, resolution_hz=1.0, bands=bands)[1]
+        return linear_damping(sys, resolution_hz=1.0, bands=bands)
 
     z = np.array([0.003, 0.0025, 0.0006, 0.0011, 0.0011])
-    out = np.asarray(zeta(z))
-    assert np.isnan(out[[1, 3]]).all()
-    np.testing.assert_allclose(out[[0, 2, 4]], z[[0, 2, 4]], rtol=5e-3)  # 1 Hz lines
-    g = np.asarray(jax.jit(jax.grad(lambda z: zeta(z)[0]))(z))
-    assert np.isfinite(g).all() and abs(g[0] - 1) < 5e-3
+    out = damping(z)
+    point = np.array([float(half_power_fit(out.freqs, out.frf, a, b)[1]) for a, b in zip(*bands)])
+    assert np.isnan(point[[1, 3]]).all() and np.isfinite(point[[0, 2, 4]]).all()
+    np.testing.assert_array_equal(np.asarray(out.point_weight), [1.0, 0.0, 1.0, 0.0, 1.0])
+    np.testing.assert_allclose(np.asarray(out.zeta), z, rtol=5e-3)  # 1 Hz lines
+    g = np.asarray(jax.jit(jax.jacfwd(lambda z: damping(z).zeta))(z))
+    assert np.isfinite(g).all()
+    np.testing.assert_allclose(np.diag(g), 1.0, atol=5e-3)
 
 
 def test_spectral_fallback_matrices_are_the_condensed_system(beam):

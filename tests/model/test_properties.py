@@ -24,7 +24,7 @@ from pdjax.paper.specimens import paper_beam
 from pdjax.model.bands import mode_bands
 from pdjax.structures.base import TestSetup
 from pdjax.model.excitation import Impulse
-from pdjax.model.frf import half_power_fit, modal_frf
+from pdjax.model.frf import blended_fit, half_power_fit, modal_frf
 from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE, internal_friction
 from pdjax.bed.packing import PSI_MIN, Hole, ParticleBed
 from pdjax.model.system import modal_system
@@ -306,3 +306,41 @@ def test_an_unresolved_mode_passes_on_no_finite_gradient():
     assert np.all(np.isnan(np.asarray(jax.grad(lambda z: jnp.sum(jnp.log(zetas(z))))(z))))
     g = np.asarray(jax.grad(lambda z: jnp.log(zetas(z)[0]))(z))
     assert np.all(np.isfinite(g)) and abs(g[0] * 0.01 - 1.0) < 0.05  # d ln ζ̂ / d ln ζ ≈ 1
+
+
+@pytest.fixture(scope="module")
+def blended():
+    """``blended_fit`` of a mode at 1000 Hz of damping z beside a neighbour at 1400 Hz, read at a
+    point where it is weak (φ 0.3), with the fallback (1000 Hz, 1.2 z): (ζ, w) and dζ/dz."""
+    freqs = jnp.arange(500.0, 2000.0, 1.0)
+
+    def fit(z):
+        omega = 2 * math.pi * jnp.array([1000.0, 1400.0])
+        h = modal_frf(freqs, omega, jnp.stack([z, jnp.asarray(0.01)]), jnp.array([0.3, 1.0]), jnp.ones(2))
+        _, zeta, weight = blended_fit(freqs, h, 800.0, 1200.0, (jnp.asarray(1000.0), 1.2 * z))
+        return zeta, weight, half_power_fit(freqs, h, 800.0, 1200.0)[1]
+
+    return jax.jit(fit), jax.jit(jax.grad(lambda z: fit(z)[0]))
+
+
+def test_blended_fit_hands_over_smoothly_from_the_point_to_the_fallback(blended):
+    """As the mode widens past having a peak at the point, ``blended_fit`` goes from the point's
+    half-power fit (weight 1: the true ζ at small z, the same as ``half_power_fit``) to the
+    fallback (weight 0: 1.2 z), monotonically in the weight and smoothly: autodiff equals central
+    differences at two steps all the way through, where ``half_power_fit`` itself turns NaN."""
+    fit, slope = blended
+    zs = np.geomspace(0.01, 0.9, 60)
+    zeta, weight, point = (np.asarray(a) for a in jax.vmap(fit)(jnp.asarray(zs)))
+    assert weight[0] == 1.0 and weight[-1] == 0.0 and np.isnan(point[-1])
+    np.testing.assert_array_equal(zeta[weight == 1.0], point[weight == 1.0])
+    assert np.all(np.diff(weight) <= 1e-12)
+    assert abs(zeta[0] / zs[0] - 1) < 0.05  # (the neighbour's flank)
+    np.testing.assert_allclose(zeta[weight == 0.0], 1.2 * zs[weight == 0.0], rtol=1e-12)
+    handing = (weight > 0.0) & (weight < 1.0)
+    assert handing.sum() >= 5  # the sweep crosses the hand-over, not just its two ends
+    for z in zs:
+        g = float(slope(z))
+        assert np.isfinite(g)
+        for h in (1e-5 * z, 1e-4 * z):
+            fd = (float(fit(z + h)[0]) - float(fit(z - h)[0])) / (2 * h)
+            assert abs(fd - g) <= 2e-3 * abs(g) + 1e-6, (z, h, fd, g)

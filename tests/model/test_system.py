@@ -301,18 +301,20 @@ def test_unknown_arrangement_names_parameter_value_and_choices(plate, capsys):
 @pytest.mark.slow
 def test_cli_plate_damping_json_contract(capsys):
     masses = {}
-    # at point #4 the fit in the band of modes 6/7 finds no peak of their own (ζ ≥ 1): null, not 1.01
+    # at point #4 the point's fit in the band of modes 6/7 finds no peak of their own (ζ ≥ 1): their
+    # own coordinates take over (point_weight < 1), not 1.01 and not null
     for name, point in (("full", 2), ("partial", 4)):
         assert main(["damping", "--structure", "plate", "--arrangement", name, "--point", str(point),
                      "--json"]) == 0
         data = json.loads(capsys.readouterr().out)
         assert data["structure"] == "plate" and data["arrangement"] == name and data["route"] == "linear"
         assert [m["mode"] for m in data["modes"]] == list(range(1, 9))
-        unresolved = data["unresolved_modes"]
-        assert all(k >= 6 for k in unresolved)  # only inside the spheres' hump above 2 kHz
+        assert data["unresolved_modes"] == []
+        # handed over only inside the spheres' hump above 2 kHz
+        assert all(m["mode"] >= 6 for m in data["modes"] if m["point_weight"] < 1.0)
         for m in data["modes"]:
-            assert set(m) == {"mode", "frequency_hz", "zeta"}
-            assert m["zeta"] is None if m["mode"] in unresolved else 0.0 < m["zeta"] < 1.0
+            assert set(m) == {"mode", "frequency_hz", "zeta", "point_weight"}
+            assert 0.0 < m["zeta"] < 1.0 and 0.0 <= m["point_weight"] <= 1.0
         f = [m["frequency_hz"] for m in data["modes"]]
         assert f == sorted(f) and 400 < f[0] < 500
         masses[name] = data["particle_mass_kg"]

@@ -15,7 +15,8 @@ class Outputs(eqx.Module):
     scalar``, differentiable in JAX):
 
     ``zeta`` (5,) damping ratios of elastic modes 1–5 and ``frequency_hz`` (5,) from the
-    calibrated linearised FRF at the space's measurement point (NaN where unresolved);
+    calibrated linearised FRF at the space's measurement point (handed over to the mode's own
+    coordinate where the point shows no peak, ``response.linear_fits``);
     ``freqs`` (lines,) Hz and ``accelerance`` (points, lines) complex (m/s²)/N at every
     measurement point (the beam's three, the plate's four); ``particle_mass`` kg,
     ``structure_mass`` kg (the empty drilled structure); ``physical`` the design in SI units.

@@ -25,7 +25,7 @@ from pdjax._validate import PdjaxInputError, check_range
 from pdjax.bed.closure import GRANULAR_NAMES, GranularClosure, load_granular
 from pdjax.bed.material import DIAMETER_RANGE, PARTICLE_MATERIALS, Material
 from pdjax.model.frf import half_power_fit
-from pdjax.model.linear import linear_frf
+from pdjax.model.response import linear_fits
 from pdjax.tasks.design.objectives import Outputs
 
 #: Every reparameterised bound is shrunk by this much (m) so rounding never crosses it.
@@ -210,13 +210,14 @@ class AbstractDesignSpace(eqx.Module):
 
     def evaluate_physical(self, physical, material) -> Outputs:
         """Model outputs of a physical design on the calibrated linearised route: ζ and f of
-        modes 1–5 by ``fits`` in the fixed bands at the measurement point, the accelerance
+        modes 1–5 by ``response.linear_fits`` in the fixed bands (the measurement point's fit,
+        handed over to the mode's own coordinate where the point shows no peak), the accelerance
         at every point, the particle mass."""
         sys = self.system(physical, material)
         freqs = jnp.asarray(self.freqs)
-        frf = linear_frf(sys, freqs, force_rms=self.force_rms, band_hz=self.band_hz, iterations=self.iterations,
-                         spectral=self.spectral)
-        f, z = fits(freqs, frf[self.measurement], self.bands)
+        lo, hi = (jnp.asarray(b)[:TRACED_MODES] for b in self.bands)
+        f, z, _, frf = linear_fits(sys, freqs, (lo, hi), self.measurement, force_rms=self.force_rms,
+                                   band_hz=self.band_hz, iterations=self.iterations, spectral=self.spectral)
         return Outputs(z, f, freqs, frf, self.particle_mass(physical, material), jnp.asarray(self.structure_mass),
                        physical)
 
