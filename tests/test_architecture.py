@@ -145,3 +145,46 @@ def test_the_checks_can_fail(tmp_path):
     assert ("pdjax.app.b", ("_hidden",)) in {(t, n) for t, n, _ in edges["pdjax.bed.a"]}
     assert layer("pdjax.bed.a") < layer("pdjax.app.b")
     assert "pdjax.bed.a" in {t for t, _, _ in edges["pdjax.app.b"]}
+
+
+def _distribution(module):
+    """The distribution that provides top-level ``module`` (its import name, normalised)."""
+    return {"jaxlib": "jaxlib"}.get(module, module).lower().replace("_", "-")
+
+
+def test_every_imported_package_is_declared_with_a_range_and_pinned():
+    """Each third-party package pdjax imports (lazy imports included) is a dependency in
+    pyproject.toml with a compatible range (no exact pin), and pinned exactly in requirements.lock;
+    the test tools are pinned in requirements-dev.lock, which includes the runtime pins."""
+    import sys
+    import tomllib
+
+    top = ROOT.parent
+    project = tomllib.loads((top / "pyproject.toml").read_text())["project"]
+    declared = {}
+    for spec in project["dependencies"]:
+        name = spec.split(">")[0].split("<")[0].split("=")[0].split("!")[0].strip().lower()
+        declared[name] = spec
+    assert not [s for s in declared.values() if "==" in s], "pyproject pins exactly: use ranges, pins go in the lock"
+    used = set()
+    for path in ROOT.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                used |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                used.add(node.module.split(".")[0])
+    third_party = {m for m in used if m != "pdjax" and m not in sys.stdlib_module_names}
+    missing = sorted(m for m in third_party if _distribution(m) not in declared)
+    assert not missing, f"imported but not declared in pyproject.toml: {missing}"
+    pins = {}
+    for line in (top / "requirements.lock").read_text().splitlines():
+        if "==" in line:
+            name, version = line.split("==")
+            pins[name.strip().lower().replace("_", "-")] = version
+    assert set(declared) <= set(pins), sorted(set(declared) - set(pins))
+    dev = (top / "requirements-dev.lock").read_text().splitlines()
+    assert "-r requirements.lock" in dev
+    dev_pins = {line.split("==")[0].lower() for line in dev if "==" in line}
+    tools = {s.split(">")[0].split("<")[0].split("=")[0].strip().lower()
+             for s in project["optional-dependencies"]["dev"]}
+    assert tools <= dev_pins | set(pins), sorted(tools - dev_pins - set(pins))
