@@ -116,20 +116,30 @@ def write_json(path, obj):
     write_text(path, json.dumps(obj, indent=1, default=_jsonable) + "\n")
 
 
-def write_csv(path, header, columns, config=None):
-    """Write equal-length ``columns`` (sequence of 1-D arrays) under ``header``.
+#: The JSON sidecar beside a folder's CSV files: the pdjax version, configuration and hash.
+PROVENANCE = "provenance.json"
 
-    With ``config``, a first comment line ``# {provenance JSON}`` records the pdjax version,
-    the configuration and its hash (read with ``comment="#"`` in pandas or numpy).
+
+def write_csv(path, header, columns, config=None):
+    """Write equal-length ``columns`` (sequence of 1-D arrays) under ``header``: one header line
+    and numbers only, so a bare ``pandas.read_csv(path)`` reads it (units go in the names).
+
+    With ``config``, ``PROVENANCE`` beside it records the pdjax version, the configuration
+    and its hash (``write_provenance``).
     """
-    buf = io.StringIO()
     if config is not None:
-        buf.write("# " + json.dumps(provenance(config), sort_keys=True) + "\n")
+        write_provenance(os.path.dirname(path), config)
+    buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(header)
     for row in zip(*[np.asarray(c) for c in columns]):
         writer.writerow([f"{v:.10g}" for v in row])
     write_text(path, buf.getvalue())
+
+
+def write_provenance(folder, config):
+    """``folder``/``PROVENANCE``: ``provenance(config)`` as JSON (atomically)."""
+    write_json(os.path.join(folder, PROVENANCE), provenance(config))
 
 
 #: Largest configuration file read, bytes: configurations are a few hundred bytes.

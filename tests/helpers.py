@@ -5,7 +5,9 @@ in pyproject's ``[tool.pytest.ini_options]``). Importing pdjax first switches JA
 which every tolerance in the suite relies on.
 """
 
+import csv
 import json
+import math
 import pathlib
 
 import pdjax  # noqa: F401  (enables jax_enable_x64 before any array is created)
@@ -35,6 +37,36 @@ def run_study(config_text, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["optimise", "--config", str(config), "--out", str(out), "--quiet"]) == 0
     assert "improvement factor" in capsys.readouterr().out
-    for name in ("result.json", "result.csv", "convergence.png", "design.png", "checkpoint.npz"):
+    for name in ("result.json", "result.csv", "provenance.json", "convergence.png", "design.png", "checkpoint.npz"):
         assert (out / name).stat().st_size > 0
     return out, json.loads((out / "result.json").read_text())
+
+
+def read_tidy_csv(path):
+    """The columns of a CSV file as a bare ``pandas.read_csv(path)`` would read them, checking
+    what makes that right: the first line is the header (no comment line), every row has its
+    length, and each column is all numbers (floats, NaN where empty) or all text. **Returns**
+    ``{name: list}``."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    assert not header[0].startswith("#"), f"{path}: a comment line before the header"
+    assert len(set(header)) == len(header), f"{path}: repeated column names"
+    assert all(len(r) == len(header) for r in body), f"{path}: a row of another length than the header"
+    columns = {}
+    for i, name in enumerate(header):
+        cells = [r[i] for r in body]
+        try:
+            columns[name] = [math.nan if c == "" else float(c) for c in cells]
+        except ValueError:
+            assert not any(_is_number(c) for c in cells if c), f"{path}: column {name!r} mixes numbers and text"
+            columns[name] = cells
+    return columns
+
+
+def _is_number(text):
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

@@ -223,13 +223,13 @@ def _simulate(args):
               "frequency_hz": args.frequency_hz, "f1_hz": args.f1_hz, "band_hz": args.band_hz,
               "resolution_hz": args.resolution_hz, "max_steps": max_steps}
     columns = [r.ts, r.force]
-    header = ["t_s", "force_N"]
+    header = ["time_s", "force_n"]
     for i in range(r.displacement.shape[0]):
-        header += [f"disp{i + 1}_m", f"vel{i + 1}_m_s", f"acc{i + 1}_m_s2"]
+        header += [f"displacement_m_point{i + 1}", f"velocity_m_s_point{i + 1}", f"acceleration_m_s2_point{i + 1}"]
         columns += [r.displacement[i], r.velocity[i], r.acceleration[i]]
-    with io.staged_folder(args.out) as stage:  # the four files appear together or not at all
+    with io.staged_folder(args.out) as stage:  # the files appear together or not at all
         _simulate_outputs(args, stage, r, config, header, columns)
-    print(f"wrote timeseries.csv, frf.csv, ledger.json, frf.png to {args.out}")
+    print(f"wrote timeseries.csv, frf.csv, {io.PROVENANCE}, ledger.json, frf.png to {args.out}")
     print("energy (J): " + ", ".join(f"{k} {float(v[-1]):.4e}" for k, v in r.ledger.items()))
 
 
@@ -252,7 +252,8 @@ def _simulate_outputs(args, out, r, config, header, columns):
     else:
         freqs, h, coh = welch_h1(r.acceleration, r.force, fs, int(min(len(r.ts), round(fs / args.resolution_hz))))
     io.write_csv(os.path.join(out, "frf.csv"),
-                 ["frequency_hz"] + [f"{p}{i + 1}" for i in range(h.shape[0]) for p in ("re_H", "im_H", "coh")],
+                 ["frequency_hz"] + [f"{p}_point{i + 1}" for i in range(h.shape[0])
+                                     for p in ("accelerance_re_m_s2_per_n", "accelerance_im_m_s2_per_n", "coherence")],
                  [freqs] + [c for i in range(h.shape[0]) for c in (h[i].real, h[i].imag, coh[i])], config)
     ledger = {k: float(v[-1]) for k, v in r.ledger.items()}
     io.write_json(os.path.join(out, "ledger.json"),
@@ -653,8 +654,8 @@ def build_parser():
 
     p = _command(sub, commands, "simulate", "time series, FRF and energy ledger of one run, with a plot",
                  "Simulate the paper's beam (empty or particle-filled) in the time domain under one "
-                 "excitation; write timeseries.csv, frf.csv (H1), ledger.json (energy ledger) and frf.png to "
-                 "--out. Options may come from --config FILE.toml.")
+                 "excitation; write timeseries.csv, frf.csv (H1), provenance.json, ledger.json (energy ledger) "
+                 "and frf.png to --out. Options may come from --config FILE.toml.")
     _model_args(p)
     p.add_argument("--empty", action="store_true", help="no particles (the empty drilled beam)")
     p.add_argument("--excitation", choices=("random", "harmonic", "sweep", "impulse"), default="random",

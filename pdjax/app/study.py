@@ -221,15 +221,13 @@ def _plate_csv(path, record):
     if "objective_time_domain" in best:
         w.writerow(["objective", name + " (time domain)", f"{best['objective_time_domain']:.10g}", "", "", "", ""])
         for k, z in enumerate(best["zeta_time_domain"]):
-            w.writerow(["zeta_time_domain", f"mode {k + 1}", "unresolved" if z is None else f"{z:.6g}", "", "", "",
-                        ""])
+            _zeta_row(w, "zeta_time_domain", f"mode {k + 1}", z)
     budget_rows(w, record)
     for k, (z, f) in enumerate(zip(best["zeta"], best["frequency_hz"])):
-        w.writerow(["zeta", f"mode {k + 1} ({f:.1f} Hz)", "unresolved" if z is None else f"{z:.6g}", "", "", "", ""])
+        _zeta_row(w, "zeta", f"mode {k + 1} ({f:.1f} Hz)", z)
     for p in record["paper_arrangements"].values():
         for k, z in enumerate(p["zeta"]):
-            w.writerow([f"zeta {p['name']}", f"mode {k + 1}", "unresolved" if z is None else f"{z:.6g}", "", "", "",
-                        ""])
+            _zeta_row(w, f"zeta {p['name']}", f"mode {k + 1}", z)
     io.write_text(path, buf.getvalue())
 
 
@@ -649,26 +647,47 @@ def write_outputs(out_dir, record, space, study, clock, progress):
     total time since ``clock``. **Returns** ``record``."""
     io.write_json(os.path.join(out_dir, "result.json"), record)
     study.write_csv(os.path.join(out_dir, "result.csv"), record)
+    io.write_provenance(out_dir, record["config"])
     study.plots(out_dir, record, space)
     record["seconds"]["total"] = time.time() - clock
     io.write_json(os.path.join(out_dir, "result.json"), record)
-    progress(f"wrote result.json, result.csv, convergence.png, design.png to {out_dir} "
+    progress(f"wrote result.json, result.csv, {io.PROVENANCE}, convergence.png, design.png to {out_dir} "
              f"({record['seconds']['total']:.0f} s)")
     return record
 
 
+#: ``result.csv``'s columns: a tidy long table, one type per column (``value``, ``bound``,
+#: ``margin`` numbers in ``unit``; ``satisfied`` 1 or 0 for a constraint; ``text`` what is not a number).
+RESULT_COLUMNS = ("section", "name", "value", "bound", "margin", "unit", "satisfied", "text")
+
+
+class _Rows:
+    """A csv writer of ``RESULT_COLUMNS`` rows, the trailing empty cells of a short row added."""
+
+    def __init__(self, writer):
+        self.writer = writer
+
+    def writerow(self, row):
+        self.writer.writerow(list(row) + [""] * (len(RESULT_COLUMNS) - len(row)))
+
+
+def _zeta_row(w, section, name, zeta):
+    """A damping ratio's row: the value, or an empty value and "unresolved" in ``text``."""
+    missing = zeta is None
+    w.writerow([section, name, "" if missing else f"{zeta:.6g}", "", "", "", "", "unresolved" if missing else ""])
+
+
 def result_csv(record):
-    """A study's ``result.csv`` begun: **returns** ``(buffer, writer)`` after the provenance
-    line, the header and the optimum's material row."""
+    """A study's ``result.csv`` begun (a bare ``pandas.read_csv`` reads it; the provenance is
+    in ``io.PROVENANCE`` beside it): **returns** ``(buffer, writer)`` after the header and the
+    optimum's material row."""
     import csv
     import io as _io
-    import json
 
     buf = _io.StringIO()
-    buf.write("# " + json.dumps(io.provenance(record["config"]), sort_keys=True) + "\n")
-    w = csv.writer(buf)
-    w.writerow(["section", "name", "value", "bound", "margin", "unit", "satisfied"])
-    w.writerow(["design", "material", record["optimum"]["material"], "", "", "", ""])
+    w = _Rows(csv.writer(buf))
+    w.writerow(RESULT_COLUMNS)
+    w.writerow(["design", "material", "", "", "", "", "", record["optimum"]["material"]])
     return buf, w
 
 
@@ -679,7 +698,7 @@ def budget_rows(w, record):
                 f"{budget - best['particle_mass_kg']:.6g}", "kg", ""])
     for c in best["constraints"]:
         w.writerow(["constraint", f"{c['name']} {c['kind']}", f"{c['value']:.10g}", f"{c['bound']:.10g}",
-                    f"{c['margin']:.6g}", c["unit"], c["satisfied"]])
+                    f"{c['margin']:.6g}", c["unit"], int(c["satisfied"])])
 
 
 def convergence_figure(out_dir, record, title, references=()):

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from helpers import read_tidy_csv
 
 from pdjax.paper.specimens import paper_beam
 from pdjax.app.cli import main
@@ -67,15 +68,21 @@ def test_simulate_writes_files(capsys, tmp_path):
     code, stdout, _ = run(capsys, "simulate", "--empty", "--excitation", "impulse", "--amplitude", "50",
                           "--duration", "0.05", "--num-modes", "3", "--quiet", "--out", str(out))
     assert code == 0
-    for name in ("timeseries.csv", "frf.csv", "ledger.json", "frf.png"):
+    for name in ("timeseries.csv", "frf.csv", "provenance.json", "ledger.json", "frf.png"):
         assert (out / name).stat().st_size > 0
     ledger = json.loads((out / "ledger.json").read_text())
     assert ledger["config"]["excitation"] == "impulse" and len(ledger["config_hash"]) == 16
     assert abs(ledger["max_ledger_residual"]) < 5e-3
     assert not list(out.glob(".tmp-*")), "temporary files left behind"
-    for name in ("timeseries.csv", "frf.csv"):  # every result file carries the provenance
-        first = (out / name).read_text().splitlines()[0]
-        assert first.startswith("# ") and json.loads(first[2:])["config_hash"] == ledger["config_hash"]
+    # tidy tables, units in the column names; the provenance beside them
+    series, frf = read_tidy_csv(out / "timeseries.csv"), read_tidy_csv(out / "frf.csv")
+    assert list(series)[:5] == ["time_s", "force_n", "displacement_m_point1", "velocity_m_s_point1",
+                                "acceleration_m_s2_point1"]
+    assert list(frf)[:4] == ["frequency_hz", "accelerance_re_m_s2_per_n_point1", "accelerance_im_m_s2_per_n_point1",
+                             "coherence_point1"]
+    assert all(isinstance(v, float) for column in (*series.values(), *frf.values()) for v in column)
+    provenance = json.loads((out / "provenance.json").read_text())
+    assert provenance["config_hash"] == ledger["config_hash"] and provenance["config"] == ledger["config"]
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ one pass of the shear linearisation. Each space's optimiser step is compiled onc
 """
 
 import dataclasses
+import json
 import math
 
 import equinox as eqx
@@ -18,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import run_study
+from helpers import read_tidy_csv
 from jax.flatten_util import ravel_pytree
 
 from pdjax.app.cli import main
@@ -357,8 +359,6 @@ def test_cli_study_writes_every_output_with_constraint_margins(tmp_path, capsys,
     """``pdjax optimise`` end to end at one step (tiny model): result.json/csv carry the
     design, the objective, every constraint satisfied with its margin, ζ per mode and the
     paper's configurations."""
-    import csv
-
     text = "materials = ['tungsten_carbide']\nsteps = 1\nstarts = 1\ntime_domain = false\n"
     if kind == "beam":
         text += "shear_nodes = 2\n"
@@ -377,10 +377,12 @@ def test_cli_study_writes_every_output_with_constraint_margins(tmp_path, capsys,
         assert record["structure"] == "plate" and len(best["zeta"]) == 8
         assert set(record["paper_arrangements"]) == {"full", "partial"}
         assert record["improvement_factor_time_domain"] is None
-    rows = list(csv.reader(line for line in (out / "result.csv").read_text().splitlines()
-                           if not line.startswith("#")))
-    constraint_rows = [r for r in rows if r[0] == "constraint"]
-    assert len(constraint_rows) == len(best["constraints"]) and all(r[6] == "True" for r in constraint_rows)
+    table = read_tidy_csv(out / "result.csv")  # one type per column, units in their own column
+    assert list(table) == ["section", "name", "value", "bound", "margin", "unit", "satisfied", "text"]
+    constraint = [i for i, s in enumerate(table["section"]) if s == "constraint"]
+    assert len(constraint) == len(best["constraints"]) and all(table["satisfied"][i] == 1.0 for i in constraint)
+    assert table["text"][table["name"].index("material")] == "tungsten_carbide"
+    assert json.loads((out / "provenance.json").read_text())["config_hash"] == record["config_hash"]
 
 
 @pytest.mark.parametrize("kind", KINDS)

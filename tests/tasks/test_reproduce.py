@@ -1,10 +1,10 @@
 """`pdjax reproduce`, the main job: the Table-4 comparison, its files and its numbers."""
 
-import csv
 import json
 
 import numpy as np
 import pytest
+from helpers import read_tidy_csv
 
 from pdjax.tasks import calibration
 from pdjax import paper
@@ -19,8 +19,9 @@ def run(tmp_path_factory):
 
 
 def test_writes_the_table_the_summary_and_the_figures(run):
-    rows = list(csv.DictReader(line for line in (run / "table4.csv").read_text().splitlines()
-                               if not line.startswith("#")))
+    table = read_tidy_csv(run / "table4.csv")
+    rows = [dict(zip(table, values)) for values in zip(*table.values())]
+    assert json.loads((run / "provenance.json").read_text())["config"]["closure"]
     assert len(rows) == 45  # 3 sizes x 3 packings x 5 modes
     withheld = [r for r in rows if float(r["diameter_mm"]) == 0.3]
     assert withheld and all(np.isnan(float(r["zeta_experiment"])) for r in withheld)  # never filled in
