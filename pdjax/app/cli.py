@@ -62,12 +62,14 @@ def _bed(args):
     return ParticleBed(PARTICLE_MATERIALS[args.material], args.diameter_mm * 1e-3, args.packing)
 
 
-def _system(args, bed):
+def _system(args, bed, closure=None):
     """The paper's test on ``--structure`` with ``bed``, under the shipped calibrated closure
-    (``--uncalibrated``: the physical one)."""
+    (``--uncalibrated``: the physical one; ``closure``: that contact ``Closure``)."""
     from pdjax import paper
 
     kwargs = {"calibrated": not getattr(args, "uncalibrated", False)}
+    if closure is not None:
+        kwargs = closure.parameters()
     if getattr(args, "closure", "contact") == "granular":
         from pdjax.bed.closure import load_granular
         from pdjax.tasks.closure_fit import specimen_kwargs
@@ -137,12 +139,26 @@ def _damping(args):
     system = _system(args, bed)
     point = protocol.default_point if args.point is None else args.point
     bands = search_bands(system, count, protocol.band_rule)
+    zeta_std = None  # the calibrated contact closure's, on the linear route
     if args.route == "linear":
         # one compiled function (cached between runs), not hundreds of eager op compilations
         from pdjax.tasks.closure_fit import SETTINGS as GRANULAR_SETTINGS
 
-        result = eqx.filter_jit(damping)(system, "linear", count, point - 1, bands, force_rms=level,
-                                         iterations=GRANULAR_SETTINGS["iterations"] if granular else 4)
+        iterations = GRANULAR_SETTINGS["iterations"] if granular else 4
+        if granular or args.uncalibrated:
+            result = eqx.filter_jit(damping)(system, "linear", count, point - 1, bands, force_rms=level,
+                                             iterations=iterations)
+        else:  # with the calibrated closure's uncertainty, by the delta method (docs/MODEL.md §13)
+            from pdjax.tasks import calibration
+
+            def run(theta):
+                sys_theta = _system(args, bed, calibration.from_unconstrained(theta))
+                out = damping(sys_theta, "linear", count, point - 1, bands, force_rms=level, iterations=iterations)
+                return out.zeta, out
+
+            theta, covariance = calibration.shipped_covariance()
+            _, zeta_std, result = eqx.filter_jit(
+                lambda t: calibration.delta_std(run, t, covariance, has_aux=True))(theta)
     else:
         if not args.json:
             print(f"simulating the paper's {args.structure}, {args.diameter_mm} mm {args.material}, packing "
@@ -152,6 +168,7 @@ def _damping(args):
                          averages=args.averages, method=args.method, peak=args.peak, seed=args.seed)
     f, z = (np.asarray(a) for a in result)
     weight = None if result.point_weight is None else np.asarray(result.point_weight)
+    zeta_std = None if zeta_std is None else np.asarray(zeta_std)
     route = result.route
     bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
     if bad and not protocol.arrangements:
@@ -168,6 +185,7 @@ def _damping(args):
         "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
         "particle_mass_kg": float(system.particle_mass),
         "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k]) if np.isfinite(z[k]) else None,
+                   "zeta_std": None if zeta_std is None or not np.isfinite(zeta_std[k]) else float(zeta_std[k]),
                    "point_weight": None if weight is None else float(weight[k])} for k in range(len(z))],
         "route": route, "material": args.material, "calibrated": not args.uncalibrated,
         "closure": args.closure, "force_rms_n": float(level),
@@ -183,11 +201,14 @@ def _damping(args):
         return
     where = f", {args.arrangement} arrangement, point #{args.point}" if protocol.arrangements else ""
     print(f"{args.structure}{where}: particle mass {out['particle_mass_kg'] * 1e3:.1f} g ({route} route)")
-    print(f"{'mode':>4} {'f (Hz)':>9} {'zeta':>9}")
+    print(f"{'mode':>4} {'f (Hz)':>9} {'zeta':>9}" + (f" {'± std':>9}" if zeta_std is not None else ""))
     for m in out["modes"]:
         zeta = "unresolved" if m["zeta"] is None else f"{m['zeta']:9.5f}"
+        std = "" if m["zeta_std"] is None else f" {m['zeta_std']:9.5f}"
         own = m["point_weight"] is not None and m["point_weight"] < 1.0
-        print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {zeta:>9}" + (" *" if own else ""))
+        print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {zeta:>9}{std}" + (" *" if own else ""))
+    if zeta_std is not None:
+        print("± std: the calibrated closure's Laplace uncertainty, propagated by the delta method")
     if any(m["point_weight"] is not None and m["point_weight"] < 1.0 for m in out["modes"]):
         print("* no clear peak at the measurement point (the beds damp the mode into a flank): zeta from the "
               "mode's own coordinate, in part or in full (point_weight in --json; docs/MODEL.md §8)")

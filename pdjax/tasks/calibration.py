@@ -188,6 +188,31 @@ class Fit(eqx.Module):
                 "pressure_scale": float(c.pressure_scale) * s[2]}
 
 
+def shipped_covariance():
+    """θ of the shipped closure (``to_unconstrained``) and its Laplace covariance, the record's
+    ``covariance`` (3 × 3): what ``delta_std`` propagates into a prediction."""
+    return to_unconstrained(load()), jnp.asarray(record()["covariance"], jnp.float64)
+
+
+def delta_std(predict_theta, theta, covariance, has_aux=False):
+    """``(value, std)`` of ``predict_theta(θ)`` (a pytree of real arrays) by the delta method: its
+    forward-mode Jacobian J in θ, one pass per parameter, and std = √diag(J Σ Jᵀ) leaf by leaf.
+    With ``has_aux``, ``predict_theta`` returns ``(value, aux)`` and this ``(value, std, aux)``."""
+    basis = jnp.eye(theta.shape[0], dtype=theta.dtype)
+    if has_aux:
+        value, tangents, aux = jax.vmap(lambda v: jax.jvp(predict_theta, (theta,), (v,), has_aux=True),
+                                        out_axes=(None, 0, None))(basis)
+    else:
+        value, tangents = jax.vmap(lambda v: jax.jvp(predict_theta, (theta,), (v,)), out_axes=(None, 0))(basis)
+
+    def std(t):  # t: (parameters, ...)
+        flat = t.reshape(t.shape[0], -1)
+        return jnp.sqrt(jnp.maximum(jnp.einsum("ik,ij,jk->k", flat, covariance, flat), 0.0)).reshape(t.shape[1:])
+
+    std = jax.tree.map(std, tangents)
+    return (value, std, aux) if has_aux else (value, std)
+
+
 def default_start():
     """Starting point: a bed 1000× softer than solid WC–steel, e = 0.5, gravity pressure."""
     return Closure(jnp.asarray(1.6e8), jnp.asarray(0.5), jnp.asarray(1.0))
@@ -270,6 +295,7 @@ def to_json(fit: Fit, loo=None, seconds=None):
         "settings": SETTINGS,
         "closure": {n: float(getattr(c, n)) for n in NAMES},
         "std": fit.std(),
+        "covariance": np.asarray(fit.covariance).tolist(),  # of θ (``to_unconstrained``): zeta_std
         "units": UNITS,
         "loss": float(fit.loss),
         "steps": fit.steps,

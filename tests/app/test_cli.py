@@ -97,7 +97,7 @@ def test_damping_json_contract(capsys):
     assert [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
     assert data["pdjax_version"] and data["config"]["packing"] == 0.9 and len(data["config_hash"]) == 16
     for m in data["modes"]:
-        assert set(m) == {"mode", "frequency_hz", "zeta", "point_weight"} and 0.0 < m["zeta"] < 1.0
+        assert set(m) == {"mode", "frequency_hz", "zeta", "zeta_std", "point_weight"} and 0.0 < m["zeta"] < 1.0
 
 
 def test_modes_plate_json(capsys):
@@ -149,12 +149,17 @@ def test_solver_failure_is_one_line_naming_the_configuration(capsys, tmp_path):
 
 
 def test_damping_linear_route_json(capsys):
+    """ζ per mode with its uncertainty (the calibrated closure's, delta method): positive, below
+    ζ itself, and absent (null) for the uncalibrated physical closure, which has none."""
     code, out, _ = run(capsys, "damping", "--route", "linear", "--diameter-mm", "0.3", "--packing", "0.5", "--json")
     assert code == 0
     data = json.loads(out)
     assert data["route"] == "linear" and [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
     assert all(0.0 < m["zeta"] < 1.0 for m in data["modes"])
     assert all(m["point_weight"] == 1.0 for m in data["modes"])
+    assert all(0.0 < m["zeta_std"] < m["zeta"] for m in data["modes"])
+    code, out, _ = run(capsys, "damping", "--diameter-mm", "0.3", "--packing", "0.5", "--uncalibrated", "--json")
+    assert code == 0 and all(m["zeta_std"] is None for m in json.loads(out)["modes"])
 
 
 def test_a_mode_damped_into_a_flank_comes_from_its_own_coordinate(capsys):

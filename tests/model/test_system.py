@@ -313,7 +313,7 @@ def test_cli_plate_damping_json_contract(capsys):
         # handed over only inside the spheres' hump above 2 kHz
         assert all(m["mode"] >= 6 for m in data["modes"] if m["point_weight"] < 1.0)
         for m in data["modes"]:
-            assert set(m) == {"mode", "frequency_hz", "zeta", "point_weight"}
+            assert set(m) == {"mode", "frequency_hz", "zeta", "zeta_std", "point_weight"}
             assert 0.0 < m["zeta"] < 1.0 and 0.0 <= m["point_weight"] <= 1.0
         f = [m["frequency_hz"] for m in data["modes"]]
         assert f == sorted(f) and 400 < f[0] < 500

@@ -98,6 +98,40 @@ def test_prediction_gradient_matches_finite_differences():
         assert g[i] == pytest.approx(fd, rel=2e-3, abs=1e-4)
 
 
+def test_shipped_covariance_is_the_records_std():
+    """The record's θ covariance is symmetric positive definite, and ``Fit.std`` of it (the
+    delta method through ``from_unconstrained``) is the record's std of every parameter."""
+    theta, cov = calibration.shipped_covariance()
+    cov = np.asarray(cov)
+    np.testing.assert_allclose(cov, cov.T, rtol=1e-12)
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    fit = calibration.Fit(CLOSURE, theta, jnp.asarray(RECORD["loss"]), jnp.asarray(cov), 0, ())
+    for name in calibration.NAMES:
+        assert fit.std()[name] == pytest.approx(RECORD["std"][name], rel=1e-9), name
+
+
+def test_delta_std_is_exact_for_a_linear_map_and_first_order_otherwise():
+    """``delta_std``: for y = Aθ, std = √diag(AΣAᵀ) exactly; for a non-linear y, the std of a
+    large Monte Carlo sample of θ ~ N(θ₀, Σ) (small Σ: the first-order regime) within 2 %."""
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(4, 3))
+    m = rng.normal(size=(3, 3))
+    cov = m @ m.T + 0.1 * np.eye(3)
+    theta = jnp.asarray([0.3, -0.2, 0.5])
+    value, std = calibration.delta_std(lambda t: jnp.asarray(a) @ t, theta, jnp.asarray(cov))
+    np.testing.assert_allclose(np.asarray(value), a @ np.asarray(theta), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(std), np.sqrt(np.diag(a @ cov @ a.T)), rtol=1e-12)
+
+    def f(t):
+        return {"y": jnp.exp(t[0]) * jnp.sin(t[1]) + t[2] ** 2}
+
+    small = 1e-4 * cov
+    _, std, aux = calibration.delta_std(lambda t: (f(t), t[0]), theta, jnp.asarray(small), has_aux=True)
+    sample = rng.multivariate_normal(np.asarray(theta), small, size=200_000)
+    y = np.exp(sample[:, 0]) * np.sin(sample[:, 1]) + sample[:, 2] ** 2
+    assert float(aux) == 0.3 and float(std["y"]) == pytest.approx(y.std(), rel=0.02)
+
+
 def test_laplace_covariance_matches_finite_differences():
     """The uncertainty the record ships: its Jacobian against central differences of the
     residuals, σ²(JᵀJ)⁻¹ recomputed from those, and ``Fit.std`` (delta method) against
