@@ -500,6 +500,73 @@ def _amplitude(args):
     print(f"wrote {args.out}/amplitude.json and amplitude.png")
 
 
+def _numbers(option, text, low, high, unit, lo_open=False):
+    """A comma-separated ``option`` value: a list of numbers each in [low, high] ``unit`` (one
+    line naming the option otherwise)."""
+    from pdjax._validate import PdjaxInputError, check_range
+
+    try:
+        values = [float(x) for x in str(text).split(",") if x.strip()]
+    except ValueError:
+        raise PdjaxInputError(f"{option} = {text!r} must be comma-separated numbers "
+                              f"({unit or 'dimensionless'})") from None
+    if not values:
+        raise PdjaxInputError(f"{option} = {text!r} names no value")
+    for v in values:
+        check_range(v, option, low, high, lo_open=lo_open, unit=unit)
+    if len(set(values)) != len(values):
+        raise PdjaxInputError(f"{option} = {text!r} repeats a value")
+    return values
+
+
+def _sweep(args):
+    import os
+
+    from pdjax import io, paper
+    from pdjax._validate import PdjaxInputError
+    from pdjax.bed.material import DIAMETER_RANGE, PARTICLE_MATERIALS
+    from pdjax.model.excitation import FORCE_RANGE
+    from pdjax.tasks import sweep
+    from pdjax.tasks.calibration import SETTINGS
+
+    if args.structure not in paper.PROTOCOLS:
+        raise PdjaxInputError(f"--structure = {args.structure!r} is not one of {', '.join(map(repr, paper.SPECIMENS))}")
+    if args.material not in PARTICLE_MATERIALS:
+        raise PdjaxInputError(f"--material = {args.material!r} is not one of {sorted(PARTICLE_MATERIALS)}")
+    diameters = _numbers("--diameter-mm", args.diameter_mm, DIAMETER_RANGE[0] * 1e3, DIAMETER_RANGE[1] * 1e3, "mm")
+    packings = _numbers("--packing", args.packing, 0.0, 1.0, "", lo_open=True)
+    swept = args.force_rms is not None
+    forces = _numbers("--force-rms", args.force_rms, *FORCE_RANGE, "N RMS") if swept else [SETTINGS["force_rms_n"]]
+    count = len(diameters) * len(packings) * len(forces)
+    if count > sweep.MAX_DESIGNS:
+        raise PdjaxInputError(f"the sweep has {count} designs, more than the allowed {sweep.MAX_DESIGNS}: "
+                              "give fewer values")
+    io.writable_folder(args.out)
+
+    def say(done, total, seconds):
+        if not args.quiet:
+            width = 30
+            bar = "#" * round(width * done / total)
+            eta = seconds / done * (total - done)
+            print(f"\r  [{bar:<{width}}] {done}/{total} designs, {seconds:.0f} s, {eta:.0f} s left",
+                  end="\n" if done == total else "", file=sys.stderr, flush=True)
+
+    values = sweep.sweep(args.structure, diameters, packings, forces, args.material, progress=say)
+    config = {"structure": args.structure, "material": args.material, "diameter_mm": diameters,
+              "packing": packings, "force_rms_n": forces, "closure": "contact (calibrated)",
+              "resolution_hz": sweep.RESOLUTION_HZ, "iterations": sweep.ITERATIONS}
+    meta = io.provenance(config)
+    attrs = {"pdjax_version": meta["pdjax_version"], "config_hash": meta["config_hash"],
+             "config": json.dumps(config, sort_keys=True)}
+    ds = sweep.dataset(values, diameters, packings, forces, attrs, swept)
+    table = ds.to_dataframe().reset_index()
+    with io.staged_folder(args.out) as stage:  # the set appears together or not at all
+        ds.to_netcdf(os.path.join(stage, "sweep.nc"), engine="scipy")
+        io.write_csv(os.path.join(stage, "sweep.csv"), list(table.columns), [table[c].to_numpy() for c in table],
+                     config)
+    print(f"wrote sweep.nc, sweep.csv and {io.PROVENANCE} to {args.out} ({count} designs)")
+
+
 def _pair(text):
     """``--without D_MM,THETA``: two numbers."""
     parts = text.split(",")
@@ -754,6 +821,24 @@ def build_parser():
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_amplitude)
+
+    p = _command(sub, commands, "sweep", "damping over a grid of designs, labelled (netCDF) and tidy (CSV)",
+                 "Modal damping, its uncertainty (the calibrated closure's, delta method) and the resonance "
+                 "frequency at every measurement point and mode of the paper's beam (default) or plate, for "
+                 "every combination of particle diameter, packing and (optionally) force level, on the linear "
+                 "route under the calibrated contact closure; writes sweep.nc (an xarray Dataset: zeta, "
+                 "zeta_std, frequency_hz over diameter_mm, packing, [force_rms_n,] point, mode), sweep.csv "
+                 "(the same, one row per value) and provenance.json to --out.")
+    p.add_argument("--diameter-mm", metavar="D1,D2,...", required=True, help="particle diameters, mm, comma-separated")
+    p.add_argument("--packing", metavar="P1,P2,...", required=True, help="packing ratios Θ in (0, 1], comma-separated")
+    p.add_argument("--force-rms", metavar="F1,F2,...", default=None,
+                   help="random force levels, N RMS, comma-separated (a dimension of the result; default the "
+                        "calibration's 0.5 N, no such dimension)")
+    p.add_argument("--material", default="tungsten_carbide", help="particle material (default tungsten_carbide)")
+    p.add_argument("--structure", default="beam", help="beam (default) or plate (every hole filled)")
+    p.add_argument("--out", default="out/sweep", help="output folder (default out/sweep)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_sweep)
 
     p = _command(sub, commands, "modes", "natural frequencies of the drilled structure with empty holes",
                  "Natural frequencies of the paper's drilled beam or plate with empty holes.")

@@ -94,6 +94,12 @@ def linear_fits(sys: ModalSystem, freqs, bands, measurement=0, **kwargs):
     ``kwargs`` go to ``linear.linear_frf``. Member k of ``bands`` is elastic mode k; members
     with the same band (a repeated pair) fall back on their coordinates' root-sum-square."""
     acc, xq = linear_responses(sys, freqs, **kwargs)
+    return (*point_fits(sys, freqs, bands, acc, xq, measurement), acc)
+
+
+def point_fits(sys: ModalSystem, freqs, bands, acc, xq, measurement):
+    """``linear_fits`` at point ``measurement`` of a solved response (``linear.linear_responses``'s
+    accelerance ``acc`` and modal displacements ``xq``): (f, ζ, the point fit's weight)."""
     lo, hi = (jnp.stack([jnp.asarray(x, jnp.float64) for x in b]) for b in bands)
     # members of one band (a repeated pair) share their coordinates' root-sum-square, as they share the point's fit
     same = (lo[:, None] == lo[None, :]) & (hi[:, None] == hi[None, :])
@@ -104,7 +110,7 @@ def linear_fits(sys: ModalSystem, freqs, bands, measurement=0, **kwargs):
         return half_power_fit(freqs, own[:, k], a - 0.5 * (b - a), b + 0.5 * (b - a), kind="displacement")
 
     out = [blended_fit(freqs, acc[measurement], a, b, fallback(k, a, b)) for k, (a, b) in enumerate(zip(*bands))]
-    return (*(jnp.stack([o[i] for o in out]) for i in range(3)), acc)
+    return tuple(jnp.stack([o[i] for o in out]) for i in range(3))
 
 
 def frf_damping(sys: ModalSystem, modes=5, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, resolution_hz=1.0,
