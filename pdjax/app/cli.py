@@ -62,14 +62,15 @@ def _bed(args):
     return ParticleBed(PARTICLE_MATERIALS[args.material], args.diameter_mm * 1e-3, args.packing)
 
 
-def _system(args, bed, closure=None):
+def _system(args, bed, closure=None, structure=None):
     """The paper's test on ``--structure`` with ``bed``, under the shipped calibrated closure
-    (``--uncalibrated``: the physical one; ``closure``: that contact ``Closure``)."""
+    (``--uncalibrated``: the physical one; ``closure``: that contact ``Closure``, with the
+    specimen ``structure`` built beforehand)."""
     from pdjax import paper
 
     kwargs = {"calibrated": not getattr(args, "uncalibrated", False)}
     if closure is not None:
-        kwargs = closure.parameters()
+        kwargs = {**closure.parameters(), "structure": structure}
     if getattr(args, "closure", "contact") == "granular":
         from pdjax.bed.closure import load_granular
         from pdjax.tasks.closure_fit import specimen_kwargs
@@ -151,14 +152,19 @@ def _damping(args):
         else:  # with the calibrated closure's uncertainty, by the delta method (docs/MODEL.md §13)
             from pdjax.tasks import calibration
 
+            specimen = paper.specimen(args.structure)  # concrete: its checks run while tracing
+
             def run(theta):
-                sys_theta = _system(args, bed, calibration.from_unconstrained(theta))
+                sys_theta = _system(args, bed, calibration.from_unconstrained(theta), specimen)
                 out = damping(sys_theta, "linear", count, point - 1, bands, force_rms=level, iterations=iterations)
                 return out.zeta, out
 
             theta, covariance = calibration.shipped_covariance()
-            _, zeta_std, result = eqx.filter_jit(
-                lambda t: calibration.delta_std(run, t, covariance, has_aux=True))(theta)
+
+            def damping_with_std(t):  # (its name is the compilation cache's entry)
+                return calibration.delta_std(run, t, covariance, has_aux=True)
+
+            _, zeta_std, result = eqx.filter_jit(damping_with_std)(theta)
     else:
         if not args.json:
             print(f"simulating the paper's {args.structure}, {args.diameter_mm} mm {args.material}, packing "

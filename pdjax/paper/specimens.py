@@ -183,11 +183,14 @@ def specimen(name):
     return paper_beam() if name == "beam" else paper_plate(basis_size=PLATE_BASIS)
 
 
-def specimen_system(name, bed, num_modes=None, arrangement_name=None, partial_fraction=None, **kwargs):
+def specimen_system(name, bed, num_modes=None, arrangement_name=None, partial_fraction=None, structure=None,
+                    **kwargs):
     """The modal model of the paper's test on specimen ``name`` (``SPECIMENS``) with ``bed``
     in its holes (the plate: in the holes of ``arrangement_name``, default "full");
-    ``num_modes`` default the protocol's; ``kwargs`` go to ``modal_system``."""
-    structure = specimen(name)
+    ``num_modes`` default the protocol's; ``structure`` the specimen already built
+    (``specimen(name)``: build it outside a traced function, whose checks need it concrete);
+    ``kwargs`` go to ``modal_system``."""
+    structure = specimen(name) if structure is None else structure
     protocol = PROTOCOLS[name]
     num_modes = protocol.model_modes if num_modes is None else num_modes
     check_range(num_modes, "num_modes", 1, protocol.max_modes)

@@ -21,7 +21,7 @@ from pdjax.bed.packing import ParticleBed
 from pdjax.model.bands import lines, search_bands
 from pdjax.model.linear import linear_responses
 from pdjax.model.response import point_fits
-from pdjax.paper.specimens import PROTOCOLS, specimen_system
+from pdjax.paper.specimens import PROTOCOLS, specimen, specimen_system
 from pdjax.tasks import calibration
 
 #: The variables of a sweep and their dimensions (``force_rms_n`` only when swept).
@@ -41,10 +41,12 @@ def _predictor(structure, material, bands):
     material = PARTICLE_MATERIALS[material]
     freqs = lines(bands, RESOLUTION_HZ)
     theta, covariance = calibration.shipped_covariance()
+    built = specimen(structure)  # concrete: its checks run while tracing
 
     def predict(closure_theta, diameter, packing, force):
         closure = calibration.from_unconstrained(closure_theta)
-        sys = specimen_system(structure, ParticleBed(material, diameter, packing), **closure.parameters())
+        sys = specimen_system(structure, ParticleBed(material, diameter, packing), structure=built,
+                              **closure.parameters())
         acc, xq = linear_responses(sys, freqs, force_rms=force, iterations=ITERATIONS)
         fits = [point_fits(sys, freqs, bands, acc, xq, p) for p in range(protocol.points)]
         return jnp.stack([z for _, z, _ in fits]), jnp.stack([f for f, _, _ in fits])
