@@ -120,15 +120,11 @@ def write_json(path, obj):
 PROVENANCE = "provenance.json"
 
 
-def write_csv(path, header, columns, config=None):
+def write_csv(path, header, columns):
     """Write equal-length ``columns`` (sequence of 1-D arrays) under ``header``: one header line
-    and numbers only, so a bare ``pandas.read_csv(path)`` reads it (units go in the names).
-
-    With ``config``, ``PROVENANCE`` beside it records the pdjax version, the configuration
-    and its hash (``write_provenance``).
+    and numbers only, so a bare ``pandas.read_csv(path)`` reads it (units go in the names; the
+    pdjax version, configuration and hash go beside it, ``write_provenance``).
     """
-    if config is not None:
-        write_provenance(os.path.dirname(path), config)
     buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(header)

@@ -50,13 +50,30 @@ def _audit(args):
           "absorbers (docs/MODEL.md, 'Magnitude audit').")
 
 
+def _check_material(name):
+    """``--material``: a name of ``PARTICLE_MATERIALS`` (one line naming the choices otherwise)."""
+    from pdjax._validate import PdjaxInputError
+    from pdjax.bed.material import PARTICLE_MATERIALS
+
+    if name not in PARTICLE_MATERIALS:
+        raise PdjaxInputError(f"--material = {name!r} is not one of {sorted(PARTICLE_MATERIALS)}")
+
+
+def _check_structure(name):
+    """``--structure``: one of the paper's specimens (one line naming them otherwise)."""
+    from pdjax import paper
+    from pdjax._validate import PdjaxInputError
+
+    if name not in paper.PROTOCOLS:
+        raise PdjaxInputError(f"--structure = {name!r} is not one of {', '.join(map(repr, paper.SPECIMENS))}")
+
+
 def _bed(args):
-    from pdjax._validate import PdjaxInputError, check_range
+    from pdjax._validate import check_range
     from pdjax.bed.material import DIAMETER_RANGE, PARTICLE_MATERIALS
     from pdjax.bed.packing import ParticleBed
 
-    if args.material not in PARTICLE_MATERIALS:
-        raise PdjaxInputError(f"--material = {args.material!r} is not one of {sorted(PARTICLE_MATERIALS)}")
+    _check_material(args.material)
     check_range(args.diameter_mm, "--diameter-mm", DIAMETER_RANGE[0] * 1e3, DIAMETER_RANGE[1] * 1e3, unit="mm")
     check_range(args.packing, "--packing", 0.0, 1.0, lo_open=True)
     return ParticleBed(PARTICLE_MATERIALS[args.material], args.diameter_mm * 1e-3, args.packing)
@@ -86,9 +103,7 @@ def _resolve_structure(args):
     from pdjax import paper
     from pdjax._validate import PdjaxInputError, check_range
 
-    if args.structure not in paper.PROTOCOLS:
-        raise PdjaxInputError(f"--structure = {args.structure!r} is not one of "
-                              f"{', '.join(map(repr, paper.SPECIMENS))}")
+    _check_structure(args.structure)
     protocol = paper.PROTOCOLS[args.structure]
     args.num_modes = protocol.model_modes if args.num_modes is None else args.num_modes
     fraction = getattr(args, "partial_fraction", None)
@@ -273,7 +288,8 @@ def _simulate_outputs(args, out, r, config, header, columns):
     from pdjax.model.frf import welch_h1
 
     kind, fs = args.excitation, args.sample_rate
-    io.write_csv(os.path.join(out, "timeseries.csv"), header, columns, config)
+    io.write_csv(os.path.join(out, "timeseries.csv"), header, columns)
+    io.write_provenance(out, config)
     if kind == "impulse":  # one transient record, rectangular window (a hammer test)
         freqs, h, coh = welch_h1(r.acceleration, r.force, fs, len(r.ts), overlap=0.0, window="boxcar")
     else:
@@ -281,7 +297,7 @@ def _simulate_outputs(args, out, r, config, header, columns):
     io.write_csv(os.path.join(out, "frf.csv"),
                  ["frequency_hz"] + [f"{p}_point{i + 1}" for i in range(h.shape[0])
                                      for p in ("accelerance_re_m_s2_per_n", "accelerance_im_m_s2_per_n", "coherence")],
-                 [freqs] + [c for i in range(h.shape[0]) for c in (h[i].real, h[i].imag, coh[i])], config)
+                 [freqs] + [c for i in range(h.shape[0]) for c in (h[i].real, h[i].imag, coh[i])])
     ledger = {k: float(v[-1]) for k, v in r.ledger.items()}
     io.write_json(os.path.join(out, "ledger.json"),
                   {**io.provenance(config), "energy_J": ledger, "stored_J": float(r.stored[-1]),
@@ -528,17 +544,15 @@ def _numbers(option, text, low, high, unit, lo_open=False):
 def _sweep(args):
     import os
 
-    from pdjax import io, paper
+    from pdjax import io
     from pdjax._validate import PdjaxInputError
-    from pdjax.bed.material import DIAMETER_RANGE, PARTICLE_MATERIALS
+    from pdjax.bed.material import DIAMETER_RANGE
     from pdjax.model.excitation import FORCE_RANGE
     from pdjax.tasks import sweep
     from pdjax.tasks.calibration import SETTINGS
 
-    if args.structure not in paper.PROTOCOLS:
-        raise PdjaxInputError(f"--structure = {args.structure!r} is not one of {', '.join(map(repr, paper.SPECIMENS))}")
-    if args.material not in PARTICLE_MATERIALS:
-        raise PdjaxInputError(f"--material = {args.material!r} is not one of {sorted(PARTICLE_MATERIALS)}")
+    _check_structure(args.structure)
+    _check_material(args.material)
     diameters = _numbers("--diameter-mm", args.diameter_mm, DIAMETER_RANGE[0] * 1e3, DIAMETER_RANGE[1] * 1e3, "mm")
     packings = _numbers("--packing", args.packing, 0.0, 1.0, "", lo_open=True)
     swept = args.force_rms is not None
@@ -568,8 +582,8 @@ def _sweep(args):
     table = ds.to_dataframe().reset_index()
     with io.staged_folder(args.out) as stage:  # the set appears together or not at all
         ds.to_netcdf(os.path.join(stage, "sweep.nc"), engine="scipy")
-        io.write_csv(os.path.join(stage, "sweep.csv"), list(table.columns), [table[c].to_numpy() for c in table],
-                     config)
+        io.write_csv(os.path.join(stage, "sweep.csv"), list(table.columns), [table[c].to_numpy() for c in table])
+        io.write_provenance(stage, config)
     print(f"wrote sweep.nc, sweep.csv and {io.PROVENANCE} to {args.out} ({count} designs)")
 
 

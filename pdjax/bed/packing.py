@@ -172,8 +172,9 @@ def _wetted_angle(packing):
     # bisected as β, a small β keeps its relative precision
     u = 1.0 - packing
     x, _, q = _deficit_terms(u)
-    upper = 2.0 * math.pi - _segment_angle(u * x * q)
-    return jnp.where(packing > 0.5, upper, _segment_angle(packing))
+    upper = packing > 0.5
+    angle = _segment_angle(jnp.where(upper, u * x * q, packing))
+    return jnp.where(upper, 2.0 * math.pi - angle, angle)
 
 
 @_wetted_angle.defjvp

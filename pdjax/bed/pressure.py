@@ -55,7 +55,7 @@ def _angle(depth, radius):
     """φ with depth h = R(1 − cos φ), as atan2(√(h(2R − h)), R − h): a finite derivative at the
     top and bottom of the hole (h = 0, 2R; acos(1 − h/R) has an infinite one), clipped to [0, π]."""
     h = jnp.clip(depth, 0.0, 2.0 * radius)
-    return jnp.arctan2(safe_sqrt(h * (2.0 * radius - h)), radius - h)
+    return jnp.arctan2(half_chord(h, radius), radius - h)
 
 
 def vertical_pressure_ode(depth, surface_depth, radius, bulk_density, wall_friction, pressure_coefficient,

@@ -229,7 +229,8 @@ def reproduce(out_dir="out/reproduce", recalibrate=False, leave_one_out=False, p
     config = {"closure": record["closure"], "settings": calibration.SETTINGS, "recalibrated": recalibrate}
     header = ["diameter_mm", "packing", "mode", "frequency_hz", "zeta_experiment", "zeta_paper", "zeta_pdjax",
               "zeta_pdjax_loo", "particle_mass_kg"]
-    io.write_csv(os.path.join(out_dir, "table4.csv"), header, rows.T, config=config)
+    io.write_csv(os.path.join(out_dir, "table4.csv"), header, rows.T)
+    io.write_provenance(out_dir, config)
     figures = _figures(out_dir, pred, freqs, empty_frf, measured, theory)
     summary = {"score": ours, "paper_score": theirs, "trends": found, "closure": record["closure"],
                "std": record.get("std"), "leave_one_out_score": record.get("leave_one_out", {}).get("score"),

@@ -24,7 +24,7 @@ from pdjax.model.response import point_fits
 from pdjax.paper.specimens import PROTOCOLS, specimen, specimen_system
 from pdjax.tasks import calibration
 
-#: The variables of a sweep and their dimensions (``force_rms_n`` only when swept).
+#: The variables of a sweep, each over (diameter, packing, force, point, mode).
 VARIABLES = ("zeta", "zeta_std", "frequency_hz")
 #: Line spacing (Hz) and shear fixed-point passes: those of ``pdjax damping``'s linear route.
 RESOLUTION_HZ, ITERATIONS = 0.5, 4
@@ -66,17 +66,19 @@ def sweep(structure, diameters_mm, packings, forces_n, material, progress=None):
     shape = (len(diameters_mm), len(packings), len(forces_n), protocol.points, protocol.reported_modes)
     out = {name: np.full(shape, np.nan) for name in VARIABLES}
     start = time.time()
-    grid = list(itertools.product(enumerate(diameters_mm), enumerate(packings), enumerate(forces_n)))
-    for done, ((i, d), (j, packing), (k, force)) in enumerate(grid, 1):
+    total, done = len(diameters_mm) * len(packings) * len(forces_n), 0
+    for (i, d), (j, packing) in itertools.product(enumerate(diameters_mm), enumerate(packings)):
         bed = ParticleBed(PARTICLE_MATERIALS[material], d * 1e-3, packing)
-        system = specimen_system(structure, bed)  # concrete: the search bands
-        bands = search_bands(system, protocol.reported_modes, protocol.band_rule)
-        (zeta, freq), (zeta_std, _) = _predictor(structure, material, bands)(
-            jnp.asarray(d * 1e-3), jnp.asarray(float(packing)), jnp.asarray(float(force)))
-        out["zeta"][i, j, k], out["zeta_std"][i, j, k], out["frequency_hz"][i, j, k] = (
-            np.asarray(zeta), np.asarray(zeta_std), np.asarray(freq))
-        if progress is not None:
-            progress(done, len(grid), time.time() - start)
+        system = specimen_system(structure, bed)  # concrete: the search bands (the force does not move them)
+        predict = _predictor(structure, material, search_bands(system, protocol.reported_modes, protocol.band_rule))
+        for k, force in enumerate(forces_n):
+            (zeta, freq), (zeta_std, _) = predict(jnp.asarray(d * 1e-3), jnp.asarray(float(packing)),
+                                                  jnp.asarray(float(force)))
+            out["zeta"][i, j, k], out["zeta_std"][i, j, k], out["frequency_hz"][i, j, k] = (
+                np.asarray(zeta), np.asarray(zeta_std), np.asarray(freq))
+            done += 1
+            if progress is not None:
+                progress(done, total, time.time() - start)
     return out
 
 
