@@ -9,6 +9,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+from jax.scipy.signal import csd, welch
 
 from pdjax._linalg import lstsq3
 from pdjax._smooth import smoothstep, undefined_unless
@@ -24,38 +25,35 @@ def _power(kind):
     return _POWERS[kind]
 
 
-def _frames(x, segment, step):
-    count = (x.shape[-1] - segment) // step + 1
-    index = jnp.arange(segment)[None, :] + step * jnp.arange(count)[:, None]
-    return x[..., index]
-
-
 def welch_h1(response, force, sample_rate, segment_length, overlap=0.5, window="hann"):
     """H1 estimate S_xf/S_ff from windowed, ``overlap``-overlapping Welch segments.
 
     **Arguments:** ``response`` (..., T) and ``force`` (T,) sampled at ``sample_rate`` Hz;
     ``segment_length`` samples (static); ``window`` "hann" (random excitation) or
-    "boxcar" (periodic excitation, segments of whole periods, overlap 0: leakage-free).
-    **Returns** ``(freqs, H, coherence)``: frequencies
+    "boxcar" (periodic excitation, segments of whole periods, overlap 0: leakage-free; or
+    one transient record, a hammer test). **Returns** ``(freqs, H, coherence)``: frequencies
     in Hz, the complex FRF (response unit per N) and the ordinary coherence γ².
+
+    The spectra are ``jax.scipy.signal.csd`` and ``welch``, the estimates ``scipy.signal``'s
+    functions of the same names give with ``detrend=False``: segments are not detrended, and
+    a trailing part of the record shorter than a segment is left out. Jit- and grad-friendly,
+    with ``segment_length``, ``overlap`` and ``window`` static.
     """
     segment = int(segment_length)
+    if response.shape[-1] != force.shape[-1]:
+        raise PdjaxInputError(f"response has {response.shape[-1]} samples and force {force.shape[-1]}: "
+                              "the records must be the same length")
     if not 2 <= segment <= force.shape[-1]:
         raise PdjaxInputError(f"segment_length = {segment} samples is outside the allowed range "
                               f"[2, {force.shape[-1]}] samples (the record length)")
-    step = max(1, int(round(segment * (1.0 - overlap))))
-    if window == "hann":
-        window = 0.5 - 0.5 * jnp.cos(2.0 * math.pi * jnp.arange(segment) / segment)
-    elif window == "boxcar":
-        window = jnp.ones(segment)
-    else:
+    if window not in ("hann", "boxcar"):
         raise PdjaxInputError(f"window = {window!r} is not one of 'hann', 'boxcar'")
-    fx = jnp.fft.rfft(_frames(response, segment, step) * window, axis=-1)
-    ff = jnp.fft.rfft(_frames(force, segment, step) * window, axis=-1)
-    s_xf = jnp.mean(fx * jnp.conj(ff), axis=-2)
-    s_ff = jnp.mean(jnp.abs(ff) ** 2, axis=-2)
-    s_xx = jnp.mean(jnp.abs(fx) ** 2, axis=-2)
-    freqs = jnp.fft.rfftfreq(segment, 1.0 / sample_rate)
+    step = max(1, int(round(segment * (1.0 - overlap))))
+    force = jnp.reshape(force, (1,) * (response.ndim - 1) + force.shape[-1:])
+    options = dict(fs=sample_rate, window=window, nperseg=segment, noverlap=segment - step, detrend=False)
+    freqs, s_xf = csd(force, response, **options)  # conj(F)·X
+    s_ff = welch(force, **options)[1]
+    s_xx = welch(response, **options)[1]
     h = s_xf / jnp.where(s_ff > 0, s_ff, 1.0)
     coherence = jnp.abs(s_xf) ** 2 / jnp.where(s_ff * s_xx > 0, s_ff * s_xx, 1.0)
     return freqs, h, coherence
