@@ -11,17 +11,19 @@ import os
 import matplotlib
 
 matplotlib.use("Agg")
+import jax
 import matplotlib.pyplot as plt
 import numpy as np
 
-import pdjax  # noqa: F401  (switches JAX to float64)
-from pdjax import io
-from pdjax.bed.material import TUNGSTEN_CARBIDE
-from pdjax.bed.packing import ParticleBed, particle_mass
-from pdjax.model.linear import linear_frf
-from pdjax.model.response import frf_damping, linear_damping
-from pdjax.paper.specimens import paper_beam
-from pdjax.tasks import calibration
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax import io  # noqa: E402
+from pdjax.bed.material import TUNGSTEN_CARBIDE  # noqa: E402
+from pdjax.bed.packing import ParticleBed, particle_mass  # noqa: E402
+from pdjax.model.linear import linear_frf  # noqa: E402
+from pdjax.model.response import frf_damping, linear_damping  # noqa: E402
+from pdjax.paper.specimens import paper_beam  # noqa: E402
+from pdjax.tasks import calibration  # noqa: E402
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")

@@ -19,13 +19,14 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 
-import pdjax  # noqa: F401
-from pdjax import io, paper
-from pdjax.bed.material import TUNGSTEN_CARBIDE
-from pdjax.bed.packing import ParticleBed
-from pdjax.model.response import linear_damping
-from pdjax.paper.specimens import paper_beam
-from pdjax.tasks import calibration
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax import io, paper  # noqa: E402
+from pdjax.bed.material import TUNGSTEN_CARBIDE  # noqa: E402
+from pdjax.bed.packing import ParticleBed  # noqa: E402
+from pdjax.model.response import linear_damping  # noqa: E402
+from pdjax.paper.specimens import paper_beam  # noqa: E402
+from pdjax.tasks import calibration  # noqa: E402
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")

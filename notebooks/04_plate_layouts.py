@@ -13,18 +13,20 @@ import os
 import matplotlib
 
 matplotlib.use("Agg")
+import jax
 import matplotlib.pyplot as plt
 import numpy as np
 
-import pdjax  # noqa: F401
-from pdjax import io
-from pdjax.bed.material import TUNGSTEN_CARBIDE
-from pdjax.bed.packing import ParticleBed
-from pdjax.model.bands import search_bands
-from pdjax.model.response import damping
-from pdjax.paper import POINT_2
-from pdjax.paper import arrangement_system as plate_system
-from pdjax.paper.specimens import paper_plate
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax import io  # noqa: E402
+from pdjax.bed.material import TUNGSTEN_CARBIDE  # noqa: E402
+from pdjax.bed.packing import ParticleBed  # noqa: E402
+from pdjax.model.bands import search_bands  # noqa: E402
+from pdjax.model.response import damping  # noqa: E402
+from pdjax.paper import POINT_2  # noqa: E402
+from pdjax.paper import arrangement_system as plate_system  # noqa: E402
+from pdjax.paper.specimens import paper_plate  # noqa: E402
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
 OUT = os.path.join("out", "notebooks")
