@@ -33,12 +33,13 @@ import numpy as np
 import scipy
 from scipy.integrate import solve_ivp
 
-import pdjax  # noqa: F401  (switches JAX to float64 before any array is made)
-from pdjax import TUNGSTEN_CARBIDE, ParticleBed
-from pdjax.model.excitation import BandLimitedRandom, Harmonic
-from pdjax.model.simulate import LEDGER, default_max_steps, initial_state, simulate
-from pdjax.model.system import modal_system
-from pdjax.paper.specimens import paper_beam
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax import TUNGSTEN_CARBIDE, ParticleBed  # noqa: E402
+from pdjax.model.excitation import BandLimitedRandom, Harmonic  # noqa: E402
+from pdjax.model.simulate import LEDGER, default_max_steps, initial_state, simulate  # noqa: E402
+from pdjax.model.system import modal_system  # noqa: E402
+from pdjax.paper.specimens import paper_beam  # noqa: E402
 
 NUM_MODES = 6
 RTOL, ATOL = 1e-6, 1e-15

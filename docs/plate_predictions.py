@@ -12,15 +12,17 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pdjax import io
-from pdjax.bed.material import TUNGSTEN_CARBIDE
-from pdjax.bed.packing import ParticleBed
-from pdjax.model.bands import search_bands
-from pdjax.model.linear import linear_frf
-from pdjax.model.response import damping
-from pdjax.paper import POINT_2, POINT_4
-from pdjax.paper import arrangement_system as plate_system
-from pdjax.paper.specimens import paper_plate
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax import io  # noqa: E402
+from pdjax.bed.material import TUNGSTEN_CARBIDE  # noqa: E402
+from pdjax.bed.packing import ParticleBed  # noqa: E402
+from pdjax.model.bands import search_bands  # noqa: E402
+from pdjax.model.linear import linear_frf  # noqa: E402
+from pdjax.model.response import damping  # noqa: E402
+from pdjax.paper import POINT_2, POINT_4  # noqa: E402
+from pdjax.paper import arrangement_system as plate_system  # noqa: E402
+from pdjax.paper.specimens import paper_plate  # noqa: E402
 
 plate = paper_plate(basis_size=12)
 bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)

@@ -58,6 +58,21 @@ class PdjaxInputError(ValueError):
     """A physical parameter outside its allowed range."""
 
 
+#: What ``require_x64`` says when JAX's float64 mode is off.
+X64_MESSAGE = ("pdjax needs float64: call jax.config.update('jax_enable_x64', True) (or set JAX_ENABLE_X64=1) "
+               "before creating arrays")
+
+
+def require_x64():
+    """**Raises** ``PdjaxInputError`` (``X64_MESSAGE``) unless JAX's float64 mode is on.
+
+    pdjax switches no global state on import; its constructors (through ``check_range``) and
+    ``modal_system`` call this, so a float32 session fails at once with the fix, not later
+    with silently rounded physics."""
+    if not jax.config.jax_enable_x64:
+        raise PdjaxInputError(X64_MESSAGE)
+
+
 def concrete(x):
     try:
         return np.asarray(x, dtype=float)
@@ -81,6 +96,7 @@ def check_range(x, name, lo=-math.inf, hi=math.inf, unit="", lo_open=False, hi_o
     the bound itself is excluded. **Raises** ``PdjaxInputError`` for concrete input, or an
     ``EquinoxRuntimeError`` carrying the same text (without the value) under ``jit``.
     """
+    require_x64()
     unit_s = f" {unit}" if unit else " (dimensionless)"
     allowed = _range_text(lo, hi, lo_open, hi_open)
     value_c = concrete(x)

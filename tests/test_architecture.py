@@ -1,14 +1,25 @@
-"""The package's layout rules, read from its source (no import of pdjax).
+"""The package's layout rules, read from its source (no import of pdjax in this process).
 
 * no import cycle among pdjax modules (lazy imports inside functions included);
 * no single-underscore name of one pdjax module used from another;
 * each subpackage imports only its own layer or lower ones:
   private leaf modules (``pdjax._*``, ``pdjax.io``) < ``bed`` < ``structures`` < ``model``
-  < ``paper`` < ``tasks`` < ``app``.
+  < ``paper`` < ``tasks`` < ``app``;
+* the dependencies pdjax imports are declared and pinned;
+
+and, in fresh subprocesses: ``import pdjax`` changes no global state (float64 off, no
+``OPENBLAS_NUM_THREADS``, neither JAX nor NumPy loaded), the library refuses to compute
+without float64 with one error naming the fix, the command line switches both settings on
+itself, and the API reference builds from the docstrings without a warning.
 """
 
 import ast
+import json
+import os
 import pathlib
+import subprocess
+import sys
+import textwrap
 
 import pytest
 
@@ -188,3 +199,113 @@ def test_every_imported_package_is_declared_with_a_range_and_pinned():
     tools = {s.split(">")[0].split("<")[0].split("=")[0].strip().lower()
              for s in project["optional-dependencies"]["dev"]}
     assert tools <= dev_pins | set(pins), sorted(tools - dev_pins - set(pins))
+
+
+def _bare_python(code, extra_env=None, timeout=300):
+    """Run ``code`` in a fresh interpreter without the suite's process settings (float64 and
+    ``OPENBLAS_NUM_THREADS``, which tests/conftest.py sets); **returns** the completed process."""
+    env = {k: v for k, v in os.environ.items() if k not in ("JAX_ENABLE_X64", "OPENBLAS_NUM_THREADS")}
+    env.update(extra_env or {})
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, env=env,
+                          timeout=timeout, cwd=ROOT.parent)
+
+
+def _last_json(proc):
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_import_pdjax_changes_no_global_state():
+    """``import pdjax`` (and its version) switches nothing: float64 stays off, OpenBLAS's
+    thread count unset, JAX and NumPy not even loaded; a subpackage loads on first access."""
+    out = _last_json(_bare_python("""
+        import json, os, sys
+        import pdjax
+        loaded = sorted(m for m in ("jax", "numpy", "scipy") if m in sys.modules)
+        version = pdjax.__version__
+        import jax
+        print(json.dumps({"loaded": loaded, "x64": bool(jax.config.jax_enable_x64), "version": version,
+                          "openblas": os.environ.get("OPENBLAS_NUM_THREADS"),
+                          "lazy_subpackage": pdjax.io.__name__, "all": sorted(pdjax.__all__)}))
+    """))
+    assert out["loaded"] == [] and out["x64"] is False and out["openblas"] is None, out
+    assert out["version"] not in ("", "unknown") and out["lazy_subpackage"] == "pdjax.io", out
+    assert {"ParticleBed", "TUNGSTEN_CARBIDE", "PdjaxInputError", "paper", "model"} <= set(out["all"])
+
+
+def test_the_library_refuses_float32_with_one_error_naming_the_fix():
+    """Without float64, the first pdjax name that builds arrays (a material on import, a bed,
+    ``modal_system`` on a structure built before float64 went off) raises ``PdjaxInputError``
+    with the fix; with ``JAX_ENABLE_X64=1`` the same code computes in float64."""
+    code = """
+        import json
+        import jax
+        import pdjax
+        errors = []
+        try:
+            from pdjax import ParticleBed  # pdjax.bed.material builds its materials on import
+        except pdjax.PdjaxInputError as exc:
+            errors.append(str(exc))
+        jax.config.update("jax_enable_x64", True)
+        from pdjax.model.system import modal_system
+        from pdjax.paper.specimens import paper_beam
+        beam = paper_beam()
+        jax.config.update("jax_enable_x64", False)
+        try:
+            modal_system(beam, None, num_modes=3)
+        except pdjax.PdjaxInputError as exc:
+            errors.append(str(exc))
+        print(json.dumps({"errors": errors, "dtype": str(beam.length.dtype)}))
+    """
+    out = _last_json(_bare_python(code))
+    fix = "call jax.config.update('jax_enable_x64', True) (or set JAX_ENABLE_X64=1)"
+    assert len(out["errors"]) == 2 and all(e.startswith("pdjax needs float64: ") and fix in e
+                                           for e in out["errors"]), out
+    assert out["dtype"] == "float64"
+    ok = _bare_python("""
+        import json
+        from pdjax.paper.specimens import paper_beam
+        print(json.dumps({"dtype": str(paper_beam().length.dtype)}))
+    """, {"JAX_ENABLE_X64": "1"})
+    assert _last_json(ok) == {"dtype": "float64"}
+
+
+def test_the_command_line_switches_float64_and_one_openblas_thread_on():
+    """``pdjax.app.cli`` loads no NumPy on import (so OPENBLAS_NUM_THREADS, which OpenBLAS reads
+    when NumPy loads, can still be set); ``main`` sets it to 1 unless given and switches float64
+    on; a user's own value is kept."""
+    code = """
+        import json, os, sys
+        from pdjax.app import cli
+        loaded = sorted(m for m in ("jax", "numpy", "scipy") if m in sys.modules)
+        code = cli.main(["modes", "--count", "2", "--json"])
+        import jax
+        print(json.dumps({"loaded": loaded, "code": code, "x64": bool(jax.config.jax_enable_x64),
+                          "openblas": os.environ.get("OPENBLAS_NUM_THREADS")}))
+    """
+    out = _last_json(_bare_python(code))
+    assert out == {"loaded": [], "code": 0, "x64": True, "openblas": "1"}, out
+    assert _last_json(_bare_python(code, {"OPENBLAS_NUM_THREADS": "2"}))["openblas"] == "2"
+
+
+def _public_modules():
+    """pdjax's public modules as pdoc documents them: no ``_`` part; below a package whose
+    ``__all__`` names its members (pdjax.paper, pdjax.tasks.design), only the package."""
+    names = {name for name in modules() if not any(part.startswith("_") for part in name.split("."))}
+    grouped = {n for n in names for pkg in ("pdjax.paper.", "pdjax.tasks.design.") if n.startswith(pkg)}
+    return names - grouped
+
+
+def test_the_api_reference_builds_from_the_docstrings(tmp_path):
+    """``python -m pdoc -o DIR pdjax`` (the README's command) writes a page per public module and
+    warns about nothing of pdjax's (third-party annotations pdoc cannot evaluate are not ours)."""
+    proc = subprocess.run([sys.executable, "-m", "pdoc", "-o", str(tmp_path), "pdjax"], capture_output=True,
+                          text=True, timeout=300, cwd=ROOT.parent, env={**os.environ, "JAX_ENABLE_X64": "1"})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    warnings = [w for w in proc.stderr.split("\nWarn") if "pdjax" in w or "Error" in w]
+    assert not warnings, "\n".join(warnings)[-3000:]
+    pages = {str(p.relative_to(tmp_path).with_suffix("")).replace(os.sep, ".") for p in tmp_path.rglob("*.html")}
+    missing = sorted(_public_modules() - pages)
+    assert not missing, f"no API page for {missing}"
+    root = (tmp_path / "pdjax.html").read_text()
+    assert "jax_enable_x64" in root and "ParticleBed" in root

@@ -30,14 +30,15 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from pdjax import paper
-from pdjax.bed.material import TUNGSTEN_CARBIDE
-from pdjax.bed.packing import ParticleBed, layer_spacing
-from pdjax.model.response import linear_damping
-from pdjax.paper.specimens import paper_beam
-from pdjax.tasks import calibration
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
 
-jax.config.update("jax_enable_x64", True)
+from pdjax import paper  # noqa: E402
+from pdjax.bed.material import TUNGSTEN_CARBIDE  # noqa: E402
+from pdjax.bed.packing import ParticleBed, layer_spacing  # noqa: E402
+from pdjax.model.response import linear_damping  # noqa: E402
+from pdjax.paper.specimens import paper_beam  # noqa: E402
+from pdjax.tasks import calibration  # noqa: E402
+
 SETTINGS = calibration.SETTINGS
 
 

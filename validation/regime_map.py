@@ -12,16 +12,19 @@ Run: ``python validation/regime_map.py [--force-rms N]`` (about a minute).
 import argparse
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax.bed.closure import load_granular
-from pdjax.bed.material import TUNGSTEN_CARBIDE
-from pdjax.bed.packing import ParticleBed
-from pdjax.bed.pressure import GRAVITY
-from pdjax.model.linear import linear_response, modal_response, statistics_lines
-from pdjax.paper.specimens import paper_beam
-from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, host_damping, system
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax.bed.closure import load_granular  # noqa: E402
+from pdjax.bed.material import TUNGSTEN_CARBIDE  # noqa: E402
+from pdjax.bed.packing import ParticleBed  # noqa: E402
+from pdjax.bed.pressure import GRAVITY  # noqa: E402
+from pdjax.model.linear import linear_response, modal_response, statistics_lines  # noqa: E402
+from pdjax.paper.specimens import paper_beam  # noqa: E402
+from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, host_damping, system  # noqa: E402
 
 
 def regime(diameter_mm, packing, force_rms):

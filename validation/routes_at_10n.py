@@ -9,17 +9,20 @@ Run: ``python validation/routes_at_10n.py [--force-rms N] [--averages K]`` (abou
 
 import argparse
 
+import jax
 import numpy as np
 
-from pdjax import paper
-from pdjax.bed.closure import load_granular
-from pdjax.bed.material import TUNGSTEN_CARBIDE
-from pdjax.bed.packing import ParticleBed
-from pdjax.model.linear import linear_response
-from pdjax.model.response import frf_damping, linear_damping
-from pdjax.paper.specimens import paper_beam
-from pdjax.tasks.calibration import beam_bands
-from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, host_damping, system
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax import paper  # noqa: E402
+from pdjax.bed.closure import load_granular  # noqa: E402
+from pdjax.bed.material import TUNGSTEN_CARBIDE  # noqa: E402
+from pdjax.bed.packing import ParticleBed  # noqa: E402
+from pdjax.model.linear import linear_response  # noqa: E402
+from pdjax.model.response import frf_damping, linear_damping  # noqa: E402
+from pdjax.paper.specimens import paper_beam  # noqa: E402
+from pdjax.tasks.calibration import beam_bands  # noqa: E402
+from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, host_damping, system  # noqa: E402
 
 CONFIGURATIONS = ((0.1, 1.0), (0.5, 0.5), (0.5, 1.0))
 

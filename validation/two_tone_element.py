@@ -14,14 +14,16 @@ import diffrax
 import jax
 import jax.numpy as jnp
 
-from pdjax._smooth import softplus
-from pdjax.bed import granular
-from pdjax.bed.closure import load_granular
-from pdjax.bed.impact import CONTACT_SMOOTHING, wall_contacts
-from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE
-from pdjax.bed.packing import ParticleBed, fill_height
-from pdjax.bed.pressure import GRAVITY
-from pdjax.paper.specimens import paper_beam
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax._smooth import softplus  # noqa: E402
+from pdjax.bed import granular  # noqa: E402
+from pdjax.bed.closure import load_granular  # noqa: E402
+from pdjax.bed.impact import CONTACT_SMOOTHING, wall_contacts  # noqa: E402
+from pdjax.bed.material import STEEL, TUNGSTEN_CARBIDE  # noqa: E402
+from pdjax.bed.packing import ParticleBed, fill_height  # noqa: E402
+from pdjax.bed.pressure import GRAVITY  # noqa: E402
+from pdjax.paper.specimens import paper_beam  # noqa: E402
 
 FAST_HZ, RATIO, MASS = 4425.0, 13, 0.25  # kg per metre of hole: the results are per unit mass
 
@@ -71,7 +73,6 @@ def slow_loss_factor(closure, diameter, packing, radius, fast_gamma, slow_gamma,
 
 
 def main():
-    jax.config.update("jax_enable_x64", True)
     closure, radius = load_granular(), float(paper_beam().holes()[0].radius)
     print(f"slow tone {FAST_HZ / RATIO:.0f} Hz under a fast tone {FAST_HZ:.0f} Hz: slow-tone loss factor of the bed")
     for d in (0.1e-3, 0.5e-3):

@@ -674,7 +674,9 @@ def _command(sub, commands, name, summary, description):
 def build_parser():
     from pdjax.io import version
 
-    parser = _Parser(prog="pdjax", description="Differentiable particle-damping models.")
+    parser = _Parser(prog="pdjax", description="Differentiable models of particle damping in beams and "
+                     "plates: predictions, simulated tests, calibration, sweeps and design optimisation on the "
+                     "reference paper's specimens. 'pdjax COMMAND --help' describes a command and its options.")
     parser.add_argument("--version", action="version", version=f"pdjax {version()}",
                         help="print pdjax's version and exit")
     parser.add_argument("--no-cache", action="store_true",
@@ -890,7 +892,23 @@ def apply_config(parser, args, argv):
     return args
 
 
+def _process_settings():
+    """The process-wide settings the command line makes (a library import makes none): one
+    OpenBLAS thread unless ``OPENBLAS_NUM_THREADS`` is set (read when NumPy loads OpenBLAS, so
+    before anything imports NumPy; its threads fight XLA's for the cores, docs/MODEL.md §16)
+    and JAX's float64 mode (pdjax computes in double precision)."""
+    import os
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+
+
 def main(argv=None):
+    """Run the ``pdjax`` command line on ``argv`` (default ``sys.argv[1:]``); **returns** the
+    exit status: 0, 2 for an error (one line on stderr), 130 when interrupted."""
+    _process_settings()
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)

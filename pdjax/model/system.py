@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from pdjax._validate import PdjaxInputError, check_range, concrete
+from pdjax._validate import PdjaxInputError, check_range, concrete, require_x64
 from pdjax.bed import granular as granular_bed
 from pdjax.bed.closure import GranularClosure, closure_defaults
 from pdjax.bed.impact import CONTACT_SMOOTHING, damping_coefficient, equivalent_spheres, resting_contact
@@ -158,8 +158,10 @@ def modal_system(structure: AbstractStructure, beds: ParticleBed | tuple | None 
     gravity pressure (``pressure_scale`` 1 unless given) with the layers' Mindlin stick
     (``stick_ratio`` ``granular.STICK_RATIO`` unless given).
     **Raises** ``PdjaxInputError`` for a point off the structure, a bed that
-    does not fit its hole, or a mode set that splits a repeated pair.
+    does not fit its hole, a mode set that splits a repeated pair, or JAX's float64 mode off
+    (``require_x64``).
     """
+    require_x64()
     setup = structure.default_setup() if setup is None else setup
     setup = TestSetup(structure.check_points(setup.excitation, "excitation point"),
                       structure.check_points(setup.measurement, "measurement points"))

@@ -481,3 +481,23 @@ def test_a_second_optimise_on_the_same_folder_refuses(tmp_path):
                                  "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert holder.returncode == 2 and "is in use by another pdjax optimise" in holder.stderr, holder.stderr
     assert len(holder.stderr.strip().splitlines()) == 1
+
+
+def test_the_top_level_help_says_what_pdjax_and_each_command_do(capsys):
+    """``pdjax --help``: a description, a help text on every top-level option, and every
+    command listed with its one-line summary (the per-command pages: the test above)."""
+    from pdjax.app.cli import build_parser
+
+    parser = build_parser()
+    assert parser.description and len(parser.description.split()) >= 8
+    for action in parser.options:
+        assert action.help, action.option_strings
+    with pytest.raises(SystemExit) as stop:
+        parser.parse_args(["--help"])
+    assert stop.value.code == 0
+    out = capsys.readouterr().out
+    for name in parser.commands:
+        line = next((row for row in out.splitlines() if row.split()[:1] == [name]), None)
+        assert line is not None, name
+        following = out.splitlines()[out.splitlines().index(line) + 1].strip()
+        assert len(line.split()) > 1 or following, f"{name} has no summary in pdjax --help"

@@ -19,12 +19,15 @@ import argparse
 import json
 import os
 
+import jax
 import numpy as np
 
-from pdjax.bed import granular
-from pdjax.bed.closure import load_granular
-from pdjax.bed.material import TUNGSTEN_CARBIDE, Material
-from pdjax.bed.packing import ParticleBed
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax.bed import granular  # noqa: E402
+from pdjax.bed.closure import load_granular  # noqa: E402
+from pdjax.bed.material import TUNGSTEN_CARBIDE, Material  # noqa: E402
+from pdjax.bed.packing import ParticleBed  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DATA = os.path.join(HERE, "..", "..", "pdjax", "data", "dem_segment.json")

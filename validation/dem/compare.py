@@ -10,12 +10,14 @@ import json
 import os
 import sys
 
+import jax
 import numpy as np
 
-import pdjax  # noqa: F401  (float64)
-from pdjax.bed.material import TUNGSTEN_CARBIDE
-from pdjax.bed.packing import ParticleBed
-from pdjax.tasks.segment import segment_dissipation
+jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before importing its modules
+
+from pdjax.bed.material import TUNGSTEN_CARBIDE  # noqa: E402
+from pdjax.bed.packing import ParticleBed  # noqa: E402
+from pdjax.tasks.segment import segment_dissipation  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DATA = os.path.join(HERE, "..", "..", "pdjax", "data", "dem_segment.json")
