@@ -30,7 +30,8 @@ class Damping(eqx.Module):
     accelerance (m/s²)/N at the measurement point, ``coherence`` on the time-domain route),
     the ``route`` and, on the time-domain route, the simulated ``response``; on the linear
     route ``point_weight``, per mode the share of the measurement point's fit in the value
-    (``linear_fits``). Unpacks as ``frequency_hz, zeta = result``."""
+    (``linear_fits``); ``frfs`` (and ``coherences``) the same at every measurement point,
+    (points, lines). Unpacks as ``frequency_hz, zeta = result``."""
 
     frequency_hz: jnp.ndarray
     zeta: jnp.ndarray
@@ -39,6 +40,8 @@ class Damping(eqx.Module):
     coherence: jnp.ndarray | None = None
     response: object = None
     point_weight: jnp.ndarray | None = None
+    frfs: jnp.ndarray | None = None
+    coherences: jnp.ndarray | None = None
     route: str = eqx.field(static=True, default="linear")
 
     def __iter__(self):
@@ -78,7 +81,7 @@ def linear_damping(sys: ModalSystem, modes=5, resolution_hz=0.5, measurement=0, 
     bands = mode_bands(sys.elastic_frequencies_hz(modes)) if bands is None else bands
     freqs = lines(bands, resolution_hz)
     f, zeta, weight, frf = linear_fits(sys, freqs, bands, measurement, **kwargs)
-    return Damping(f, zeta, freqs, frf[measurement], point_weight=weight, route="linear")
+    return Damping(f, zeta, freqs, frf[measurement], point_weight=weight, frfs=frf, route="linear")
 
 
 def linear_fits(sys: ModalSystem, freqs, bands, measurement=0, **kwargs):
@@ -145,9 +148,10 @@ def frf_damping(sys: ModalSystem, modes=5, force_rms=TEST_FORCE_RMS, band_hz=TES
     start = int(round(transient * sample_rate))
     seg = int(round(segment_s * sample_rate))
     stop = start + (averages * seg if periodic else response.ts.shape[0])
-    freqs, h, coh = welch_h1(response.acceleration[measurement, start:stop], response.force[start:stop],
+    freqs, h, coh = welch_h1(response.acceleration[:, start:stop], response.force[start:stop],
                              sample_rate, seg, overlap=0.0 if periodic else 0.5,
                              window="boxcar" if periodic else "hann")
     bands = mode_bands(sys.elastic_frequencies_hz(modes)) if bands is None else bands
-    f, zeta = fit_bands(freqs, h, bands, half_power_fit if peak == "fit" else half_power)
-    return Damping(f, zeta, freqs, h, coh, response, route=f"frf-{method}-{peak}")
+    f, zeta = fit_bands(freqs, h[measurement], bands, half_power_fit if peak == "fit" else half_power)
+    return Damping(f, zeta, freqs, h[measurement], coh[measurement], response, frfs=h, coherences=coh,
+                   route=f"frf-{method}-{peak}")

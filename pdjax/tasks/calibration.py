@@ -184,8 +184,8 @@ class Fit(eqx.Module):
         c = self.closure
         lo = _e_min()
         de = float((c.restitution - lo) * (1.0 - (c.restitution - lo) / (1.0 - lo)))
-        return {"contact_modulus": float(c.contact_modulus) * s[0], "restitution": de * s[1],
-                "pressure_scale": float(c.pressure_scale) * s[2]}
+        return {"contact_modulus": float(c.contact_modulus * s[0]), "restitution": float(de * s[1]),
+                "pressure_scale": float(c.pressure_scale * s[2])}
 
 
 def shipped_covariance():
@@ -309,7 +309,11 @@ def to_json(fit: Fit, loo=None, seconds=None):
     return rec
 
 
-def run(out="pdjax/data/calibration.json", leave_one_out_refits=False, max_steps=40, tol=1e-7, without=None,
+#: Where ``pdjax calibrate`` writes the record by default: the shipped one, in the source tree.
+RECORD = "pdjax/data/calibration.json"
+
+
+def run(out=RECORD, leave_one_out_refits=False, max_steps=40, tol=1e-7, without=None,
         start=None, progress=None):
     """Refit the closure and write its record to ``out`` (``pdjax calibrate``; run it with
     ``EQX_ON_ERROR=nan``, as ``optimise/calibrate.py`` and ``pdjax reproduce --recalibrate`` do).

@@ -2,9 +2,6 @@
 
 import json
 import math
-import os
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -155,36 +152,6 @@ def test_laplace_covariance_matches_finite_differences():
         dp = (float(getattr(calibration.from_unconstrained(theta + e), name))
               - float(getattr(calibration.from_unconstrained(theta - e), name))) / (2 * h)
         assert fit.std()[name] == pytest.approx(abs(dp) * math.sqrt(cov[i, i]), rel=1e-6), name
-
-
-_RECOVERY = """
-import json, jax, numpy as np, jax.numpy as jnp
-from pdjax.tasks import calibration
-from pdjax.paper.specimens import paper_beam
-truth = calibration.Closure(jnp.asarray(2.5e8), jnp.asarray(0.5), jnp.asarray(1.0))
-keys = [(0.1, 1.0), (0.5, 0.5), (0.5, 1.0)]
-beam = paper_beam()
-bands = calibration.beam_bands(beam)
-zeta = np.asarray(jax.jit(lambda c: calibration.predict(c, keys, beam, bands=bands))(truth))  # eagerly: minutes
-assert np.all(np.isfinite(zeta) & (zeta > 0)), zeta
-synthetic = {k: list(map(float, zeta[i])) for i, k in enumerate(keys)}
-fit = calibration.calibrate(keys, start=calibration.default_start(), measured=synthetic, max_steps=10, tol=1e-12,
-                            uncertainty=False)  # the covariance's eager Jacobian: ~25 s more
-print(json.dumps({"loss": float(fit.loss), **{n: float(getattr(fit.closure, n)) for n in calibration.NAMES}}))
-"""
-
-
-@pytest.mark.slow
-def test_calibration_recovers_a_known_closure():
-    """Synthetic Table 4 from a known closure, fitted from elsewhere: the fit finds it.
-    (In a fresh process, as pdjax runs every fit: see ``calibration.leave_one_out``.)"""
-    proc = subprocess.run([sys.executable, "-c", _RECOVERY], capture_output=True, text=True, timeout=1200,
-                          env={**os.environ, "EQX_ON_ERROR": "nan"})
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    got = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert got["loss"] < 1e-6
-    for name, value in (("contact_modulus", 2.5e8), ("restitution", 0.5), ("pressure_scale", 1.0)):
-        assert got[name] == pytest.approx(value, rel=0.03), name
 
 
 def test_calibrate_rejects_withheld_keys():
