@@ -1,34 +1,99 @@
-"""Free–free Euler–Bernoulli beam with longitudinal holes (paper Sections 6.1 and 7).
+"""Euler–Bernoulli beam with longitudinal holes (paper Sections 6.1 and 7), free–free (the
+paper's test), clamped–free, pinned–pinned or clamped–clamped.
 
-Analytic free–free modes (two rigid-body modes and the bending modes), section properties
-of the drilled rectangular section, an effective modulus calibrated to measured
-frequencies, and the particles as mass without stiffness.
+Analytic modes (the rigid-body modes a free–free beam has, and the bending modes of any pair
+of end conditions), section properties of the drilled rectangular section, an effective
+modulus calibrated to measured frequencies, and the particles as mass without stiffness.
 """
 
+import functools
 import math
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
+from scipy.optimize import brentq
 
-from pdjax._validate import check_range, concrete
+from pdjax._validate import PdjaxInputError, check_range, concrete
 from pdjax.bed.material import STEEL, Material
 from pdjax.structures.base import DEFAULT_STRUCTURAL_DAMPING, AbstractStructure, Modes, TestSetup, check_damping
 
+#: The beam's boundary conditions, as (end at x = 0, end at x = L): a free end carries no
+#: moment and no shear force, a clamped one neither deflects nor turns, a pinned one does not
+#: deflect and carries no moment.
+BOUNDARIES = {"free-free": ("free", "free"), "clamped-free": ("clamped", "free"),
+              "pinned-pinned": ("pinned", "pinned"), "clamped-clamped": ("clamped", "clamped")}
+#: Which derivatives of the deflection vanish at each kind of end.
+_END_CONDITIONS = {"free": (2, 3), "clamped": (0, 1), "pinned": (0, 2)}
 
-def _free_free_roots(count):
-    """β_n L of cos(βL) cosh(βL) = 1, n = 1…count (Newton on the exact equation)."""
-    roots = []
-    for n in range(1, count + 1):
-        z = (n + 0.5) * math.pi
-        for _ in range(50):
-            # f = cos z − 1/cosh z (same roots, well scaled)
-            f = math.cos(z) - 1.0 / math.cosh(z)
-            df = -math.sin(z) + math.tanh(z) / math.cosh(z)
-            z -= f / df
-        roots.append(z)
-    return np.array(roots)
+
+def _derivatives(xi, big):
+    """Rows d^p/dξ^p (p = 0…3) of the basis cos ξ, sin ξ, e^{−ξ}, e^{ξ−B} at ξ (4 × 4)."""
+    c, s, decay, grow = math.cos(xi), math.sin(xi), math.exp(-xi), math.exp(xi - big)
+    return np.array([[c, s, decay, grow], [-s, c, -decay, grow], [-c, -s, decay, grow], [s, -c, -decay, grow]])
+
+
+def _end_matrix(big, ends):
+    """The four end conditions on the coefficients of φ(ξ) = a cos ξ + b sin ξ + c e^{−ξ} +
+    d e^{ξ−B} (ξ = βx, B = βL): bounded entries at any B, unlike the cosh/sinh form."""
+    at_start, at_end = _derivatives(0.0, big), _derivatives(big, big)
+    return np.concatenate([at_start[list(_END_CONDITIONS[ends[0]])], at_end[list(_END_CONDITIONS[ends[1]])]])
+
+
+@functools.cache
+def beam_functions(ends, count):
+    """β_n L (n = 1…count) of the bending modes with end conditions ``ends`` (a pair of
+    "free", "clamped", "pinned") and each mode's coefficients (a, b, c, d) in φ(ξ) = a cos ξ
+    + b sin ξ + c e^{−ξ} + d e^{ξ−B}, normalised to ∫₀ᴸ φ² dx = L and signed so that the
+    first of φ, φ′, φ″ not zero at x = 0 is positive. The roots of the end conditions'
+    determinant are bracketed on a fine grid and refined by Brent's method (to 1e-13).
+    **Returns** ``(roots (count,), coefficients (count, 4))``, NumPy."""
+    def det(big):
+        return np.linalg.det(_end_matrix(big, ends))
+
+    roots, big, step = [], 0.3, 0.02  # above βL = 0, the rigid motions' root
+    value = det(big)
+    while len(roots) < count:
+        following = det(big + step)
+        if value * following < 0:
+            roots.append(brentq(det, big, big + step, xtol=1e-13))
+        big, value = big + step, following
+    xi_q, w_q = np.polynomial.legendre.leggauss(160)
+    coefficients = []
+    for big in roots:
+        null = np.linalg.svd(_end_matrix(big, ends))[2][-1]
+        xi = 0.5 * big * (xi_q + 1.0)
+        values = np.stack([_derivatives(x, big)[0] for x in xi]) @ null
+        null = null / math.sqrt(0.5 * np.sum(w_q * values**2))  # (1/B)∫₀^B φ² dξ = 1
+        start = _derivatives(0.0, big)[:3] @ null
+        null = null * np.sign(start[np.argmax(np.abs(start) > 1e-8 * np.abs(start).max())])
+        coefficients.append(null)
+    return np.array(roots), np.array(coefficients)
+
+
+def bending_shapes(x, length, count, ends=("free", "free")):
+    """Bending mode shapes with end conditions ``ends`` and their first two derivatives at
+    ``x`` (m), normalised ∫₀ᴸ φ² dx = L (φ = 2 at a free end of a free–free beam), in a form
+    that stays accurate for high modes (no cosh − sinh cancellation). **Returns**
+    ``(phi, dphi, ddphi)``, each of shape (count, *x.shape), in 1, 1/m and 1/m²."""
+    roots, coefficients = beam_functions(tuple(ends), count)
+    shape = (-1,) + (1,) * jnp.ndim(x)
+    bl = jnp.asarray(roots).reshape(shape)
+    a, b, c, d = (jnp.asarray(coefficients[:, i]).reshape(shape) for i in range(4))
+    beta = bl / length
+    bx = beta * x
+    cos, sin = jnp.cos(bx), jnp.sin(bx)
+    decay, grow = c * jnp.exp(-bx), d * jnp.exp(bx - bl)
+    phi = a * cos + b * sin + decay + grow
+    dphi = beta * (-a * sin + b * cos - decay + grow)
+    ddphi = beta**2 * (-a * cos - b * sin + decay + grow)
+    return phi, dphi, ddphi
+
+
+def free_free_shapes(x, length, count):
+    """``bending_shapes`` of a free–free beam."""
+    return bending_shapes(x, length, count, ("free", "free"))
 
 
 class Section(eqx.Module):
@@ -75,13 +140,14 @@ class Section(eqx.Module):
 
 
 class Beam(AbstractStructure):
-    """A free–free beam of constant section.
+    """A beam of constant section.
 
     **Fields:** ``length`` (m); ``section``; ``material``; ``modulus_scale`` the factor
     on Young's modulus that calibrates Euler–Bernoulli theory to measured frequencies
     (1 = nominal; see ``calibrated_modulus_scale``); ``damping`` the structural damping
     ratio of the elastic modes (one value, or one per mode from the first, the last holding
-    for higher modes; default ``DEFAULT_STRUCTURAL_DAMPING``).
+    for higher modes; default ``DEFAULT_STRUCTURAL_DAMPING``); ``boundary`` one of
+    ``BOUNDARIES`` (default "free-free": two rigid-body modes; the others have none).
     """
 
     length: Float[Array, ""]
@@ -89,14 +155,23 @@ class Beam(AbstractStructure):
     material: Material
     modulus_scale: Float[Array, ""]
     damping: Float[Array, " m"]
-    rigid_modes = 2
+    boundary: str = eqx.field(static=True)
 
-    def __init__(self, length, section, material=STEEL, modulus_scale=1.0, damping=DEFAULT_STRUCTURAL_DAMPING):
+    def __init__(self, length, section, material=STEEL, modulus_scale=1.0, damping=DEFAULT_STRUCTURAL_DAMPING,
+                 boundary="free-free"):
+        if boundary not in BOUNDARIES:
+            raise PdjaxInputError(f"boundary = {boundary!r} is not one of {', '.join(map(repr, BOUNDARIES))}")
         self.length = check_range(length, "beam length", 0.0, lo_open=True, unit="m")
         self.section = section
         self.material = material
         self.modulus_scale = check_range(modulus_scale, "modulus_scale", 0.0, lo_open=True)
         self.damping = check_damping(damping)
+        self.boundary = boundary
+
+    @property
+    def rigid_modes(self):
+        """Rigid-body modes: translation and rotation of a free–free beam, none otherwise."""
+        return 2 if self.boundary == "free-free" else 0
 
     @property
     def mass_per_length(self):
@@ -112,7 +187,7 @@ class Beam(AbstractStructure):
 
     def bending_frequencies(self, count, added_mass_per_length=0.0):
         """First ``count`` elastic natural frequencies with a uniform added mass, Hz."""
-        beta = jnp.asarray(_free_free_roots(count)) / self.length
+        beta = jnp.asarray(beam_functions(BOUNDARIES[self.boundary], count)[0]) / self.length
         mu = self.mass_per_length + added_mass_per_length
         return beta**2 * jnp.sqrt(self.bending_stiffness / mu) / (2.0 * math.pi)
 
@@ -124,19 +199,21 @@ class Beam(AbstractStructure):
 
     def modes(self, count):
         omega = 2.0 * math.pi * self.bending_frequencies(count + 1)
-        return Modes(jnp.concatenate([jnp.zeros(2), omega[:count]]), None, omega[count])
+        return Modes(jnp.concatenate([jnp.zeros(self.rigid_modes), omega[:count]]), None, omega[count])
 
     def _shapes(self, modes, x):
-        """Mass-normalised rigid (2) and bending shapes and slopes at ``x`` (m)."""
+        """Mass-normalised rigid and bending shapes and slopes at ``x`` (m)."""
         x = jnp.asarray(x, jnp.float64)
         length = self.length
-        phi, dphi, _ = free_free_shapes(x, length, modes.count - 2)
+        r = self.rigid_modes
+        phi, dphi, _ = bending_shapes(x, length, modes.count - r, BOUNDARIES[self.boundary])
         norm = 1.0 / jnp.sqrt(self.empty_mass)
-        one = jnp.ones_like(x)
-        rot = jnp.sqrt(12.0) / length
-        shapes = jnp.concatenate([jnp.stack([one, rot * (x - 0.5 * length)]), phi]) * norm
-        slopes = jnp.concatenate([jnp.stack([0.0 * one, rot * one]), dphi]) * norm
-        return shapes, slopes
+        if r:
+            one = jnp.ones_like(x)
+            rot = jnp.sqrt(12.0) / length
+            phi = jnp.concatenate([jnp.stack([one, rot * (x - 0.5 * length)]), phi])
+            dphi = jnp.concatenate([jnp.stack([0.0 * one, rot * one]), dphi])
+        return phi * norm, dphi * norm
 
     def deflection(self, modes, points):
         return self._shapes(modes, points)[0]
@@ -154,31 +231,28 @@ class Beam(AbstractStructure):
         return points
 
     def default_setup(self):
-        """The paper's points as fractions of the length: force 2 % from one end, response at
-        98 %, 74 % and 26 % (off the nodes of modes 1–5)."""
-        return TestSetup(0.02 * self.length, jnp.asarray([0.98, 0.74, 0.26]) * self.length)
+        """Test points as fractions of the length, off the nodes of modes 1–5: free–free, the
+        paper's (force 2 % from one end, response at 98 %, 74 % and 26 %); otherwise the force
+        and three responses where the smallest of modes 1–5's |φ| is largest (``_setup_fractions``)."""
+        if self.boundary == "free-free":
+            return TestSetup(0.02 * self.length, jnp.asarray([0.98, 0.74, 0.26]) * self.length)
+        force, points = _setup_fractions(BOUNDARIES[self.boundary])
+        return TestSetup(force * self.length, jnp.asarray(points) * self.length)
 
 
-def free_free_shapes(x, length, count):
-    """Free–free bending mode shapes and their first two derivatives at ``x``.
-
-    Classical normalisation ∫₀ᴸ φ² dx = L (φ = 2 at the free ends), written in a form that
-    stays accurate for high modes (no cosh − sinh cancellation). **Returns**
-    ``(phi, dphi, ddphi)``, each of shape (count, *x.shape), in 1, 1/m and 1/m².
-    """
-    bl = jnp.asarray(_free_free_roots(count))
-    bL = bl.reshape((-1,) + (1,) * jnp.ndim(x))
-    beta = bL / length
-    sigma = (jnp.cosh(bL) - jnp.cos(bL)) / (jnp.sinh(bL) - jnp.sin(bL))
-    one_minus_sigma = (-jnp.exp(-bL) - jnp.sin(bL) + jnp.cos(bL)) / (jnp.sinh(bL) - jnp.sin(bL))
-    bx = beta * x
-    grow = 0.5 * one_minus_sigma * jnp.exp(bx)  # (1 − σ)/2 e^{βx}, bounded
-    decay = 0.5 * (1.0 + sigma) * jnp.exp(-bx)
-    c, s = jnp.cos(bx), jnp.sin(bx)
-    phi = c - sigma * s + decay + grow
-    dphi = beta * (-s - sigma * c - decay + grow)
-    ddphi = beta**2 * (-c + sigma * s + decay + grow)
-    return phi, dphi, ddphi
+@functools.cache
+def _setup_fractions(ends, modes=5, points=3):
+    """(force, responses) as fractions of the length on a 1 %-grid: the force where the
+    smallest |φ_k| of modes 1–``modes`` is largest, then ``points`` responses likewise, each
+    at least 10 % of the length from the force and from each other."""
+    grid = np.linspace(0.01, 0.99, 99)
+    phi = np.asarray(bending_shapes(jnp.asarray(grid), 1.0, modes, ends)[0])
+    score = np.abs(phi).min(axis=0)
+    chosen = []
+    for _ in range(points + 1):
+        free = [i for i in np.argsort(-score) if all(abs(grid[i] - grid[j]) >= 0.1 - 1e-9 for j in chosen)]
+        chosen.append(free[0])
+    return float(grid[chosen[0]]), tuple(float(grid[i]) for i in chosen[1:])
 
 
 def calibrated_modulus_scale(beam: Beam, measured_hz, solid_section: Section):
@@ -187,7 +261,7 @@ def calibrated_modulus_scale(beam: Beam, measured_hz, solid_section: Section):
     Euler–Bernoulli frequencies scale as √E, so the factor is exp(2·mean ln(f_meas/f_EB))
     over the given modes, computed on the solid section. **Returns** the dimensionless scale.
     """
-    solid = Beam(beam.length, solid_section, beam.material, 1.0)
+    solid = Beam(beam.length, solid_section, beam.material, 1.0, boundary=beam.boundary)
     measured = jnp.asarray(measured_hz)
     nominal = solid.bending_frequencies(measured.shape[0])
     return jnp.exp(2.0 * jnp.mean(jnp.log(measured / nominal)))
