@@ -1,4 +1,5 @@
-"""Free–free Kirchhoff plate with longitudinal holes: modes by Rayleigh–Ritz (paper Section 8).
+"""Kirchhoff plate with longitudinal holes: modes by Rayleigh–Ritz (paper Section 8), each
+edge free (the paper's test), clamped or simply supported.
 
 **Coordinates.** The plate occupies 0 ≤ x ≤ a (``length``), 0 ≤ y ≤ b (``width``), with
 thickness h; z is measured from the mid-plane. A hole's ``lateral`` position is measured
@@ -8,10 +9,14 @@ hole starts at the edge (x = 0 or y = 0) and runs ``hole.length`` along its axis
 extent [fill_start, fill_end] is measured from that edge.
 
 **Basis.** w(x, y) = Σ c_mn X_m(x) Y_n(y), m, n = 0…N−1 (N = ``basis_size``, static), where
-X_0 = 1, X_1 = √3(2x/a − 1) (the rigid translation and rotation, ∫X² = a) and X_{k+2} the
-free–free beam functions of ``beam.free_free_shapes`` (∫φ² = a). X_0Y_0, X_1Y_0 and
-X_0Y_1 have zero curvature, so exactly three eigenvalues are (numerically) zero: the
-plate's rigid-body modes. Rayleigh–Ritz frequencies are upper bounds that decrease as N grows.
+the X_m are the beam functions of a beam with the plate's end conditions at x = 0 and x = a
+(``beam_basis``; Y_n likewise in y): the rigid motions those ends allow (free–free:
+X_0 = 1, X_1 = √3(2x/a − 1); simply supported–free: the rotation about the support), then
+the bending shapes of ``beam.bending_shapes`` (∫X² = a). Each satisfies its edges'
+geometric conditions (w = 0 at a supported edge, and w_n = 0 at a clamped one). The products
+of a rigid X and a rigid Y of total degree ≤ 1 have zero curvature: they are the plate's
+rigid-body modes (three for a free plate, ``rigid_modes``), the same number of eigenvalues
+being (numerically) zero. Rayleigh–Ritz frequencies are upper bounds that decrease as N grows.
 
 **Energies.** U = (D/2)∫∫[w_xx² + w_yy² + 2ν w_xx w_yy + 2(1−ν) w_xy²] dA with
 D = Eh³/(12(1−ν²)) and T = (ω²/2)∫∫ρh w² dA. Both are separable, so K and M are Kronecker
@@ -54,30 +59,42 @@ from pdjax._validate import PdjaxInputError, check_range, concrete
 from pdjax.bed.material import STEEL, Material
 from pdjax.bed.packing import fill_height
 from pdjax.structures.base import DEFAULT_STRUCTURAL_DAMPING, AbstractStructure, Modes, TestSetup, check_damping
-from pdjax.structures.beam import free_free_shapes
+from pdjax.structures.beam import bending_shapes
 
 #: Number of rigid-body modes of a free plate (translation and two rotations).
 RIGID_BODY_MODES = 3
+#: A plate edge's condition, and the beam end its beam functions take.
+EDGES = {"free": "free", "clamped": "clamped", "simply-supported": "pinned"}
 #: Minimum wall between a hole and a plate face or edge, or between parallel holes, m.
 MIN_WALL = 0.5e-3
 
 
-def beam_basis(x, length, count):
+def _rigid_degrees(ends):
+    """Degrees (0: translation, 1: rotation) of the rigid motions a beam with ``ends`` allows."""
+    return {("free", "free"): (0, 1), ("pinned", "free"): (1,), ("free", "pinned"): (1,)}.get(tuple(ends), ())
+
+
+def beam_basis(x, length, count, ends=("free", "free")):
     """The 1-D Ritz functions X_0…X_{count−1} on [0, length] and their derivatives.
 
-    X_0 = 1, X_1 = √3(2x/L − 1), X_{k+2} = k-th free–free beam function; all with
-    ∫₀ᴸ X² dx = L. **Arguments:** ``x`` positions (m, any shape); ``length`` L (m);
-    ``count`` (static, ≥ 2). **Returns** ``(X, X', X'')``, each (count, *x.shape), in 1, 1/m, 1/m².
+    The rigid motions that beam ends ``ends`` (a pair of "free", "clamped", "pinned")
+    allow — free–free: X_0 = 1, X_1 = √3(2x/L − 1); pinned at one end, free at the other:
+    the rotation about the pin, √3 x/L or √3(1 − x/L) — then the bending shapes of
+    ``beam.bending_shapes``; all with ∫₀ᴸ X² dx = L. **Arguments:** ``x`` positions (m, any
+    shape); ``length`` L (m); ``count`` (static, ≥ 3). **Returns** ``(X, X', X'')``, each
+    (count, *x.shape), in 1, 1/m, 1/m².
     """
     x = jnp.asarray(x, jnp.float64)
     ones, zeros = jnp.ones_like(x), jnp.zeros_like(x)
     root3 = math.sqrt(3.0)
-    rigid = (jnp.stack([ones, root3 * (2.0 * x / length - 1.0)]),
-             jnp.stack([zeros, 2.0 * root3 / length * ones]),
-             jnp.stack([zeros, zeros]))
-    if count == 2:
-        return rigid
-    elastic = free_free_shapes(x, length, count - 2)
+    ends = tuple(ends)
+    rigid = {("free", "free"): ([ones, root3 * (2.0 * x / length - 1.0)], [zeros, 2.0 * root3 / length * ones]),
+             ("pinned", "free"): ([root3 * x / length], [root3 / length * ones]),
+             ("free", "pinned"): ([root3 * (1.0 - x / length)], [-root3 / length * ones])}.get(ends, ([], []))
+    elastic = bending_shapes(x, length, count - len(rigid[0]), ends)
+    if not rigid[0]:
+        return elastic
+    rigid = (jnp.stack(rigid[0]), jnp.stack(rigid[1]), jnp.zeros((len(rigid[0]),) + x.shape))
     return tuple(jnp.concatenate([r, e]) for r, e in zip(rigid, elastic))
 
 
@@ -88,18 +105,18 @@ def _gauss_nodes(start, end, order):
     return start + half * (jnp.asarray(xi) + 1.0), half * jnp.asarray(wi)
 
 
-def _integrals(start, end, length, count, order):
-    """1-D matrices ∫ X_i^(p) X_j^(q) dx over [start, end] ⊂ [0, length].
+def _integrals(start, end, length, count, order, ends=("free", "free")):
+    """1-D matrices ∫ X_i^(p) X_j^(q) dx over [start, end] ⊂ [0, length] (``beam_basis`` of ``ends``).
 
     **Returns** a dict keyed by (p, q) ∈ {(0,0), (1,1), (2,2), (2,0)}, each (count, count).
     """
     x, w = _gauss_nodes(start, end, order)
-    d = beam_basis(x, length, count)
+    d = beam_basis(x, length, count, ends)
     return {(p, q): (d[p] * w) @ d[q].T for p, q in ((0, 0), (1, 1), (2, 2), (2, 0))}
 
 
 class Plate(AbstractStructure):
-    """A free–free rectangular plate with longitudinal holes along x and along y.
+    """A rectangular plate with longitudinal holes along x and along y.
 
     **Fields:** ``length`` a along x and ``width`` b along y (m); ``thickness`` h (m);
     ``material``; ``holes_x``, ``holes_y`` tuples of ``Hole`` (see the module docstring
@@ -108,7 +125,8 @@ class Plate(AbstractStructure):
     ``basis_size`` N (static: N² Ritz functions); ``quadrature_order`` Gauss points per
     1-D integral (static, default 6N + 40); ``damping`` the structural damping ratio of the
     elastic modes (one value, or one per mode, the last holding for higher modes; default
-    ``DEFAULT_STRUCTURAL_DAMPING``).
+    ``DEFAULT_STRUCTURAL_DAMPING``); ``edges`` the conditions of the edges x = 0, x = a,
+    y = 0, y = b, each one of ``EDGES`` (static; default all free).
 
     As an ``AbstractStructure`` its holes are ``holes_x + holes_y`` (x-holes first), its
     modes those of ``mode_coefficients``; particles enter through the coupling
@@ -127,11 +145,18 @@ class Plate(AbstractStructure):
     damping: Float[Array, " m"]
     basis_size: int = eqx.field(static=True, default=10)
     quadrature_order: int = eqx.field(static=True, default=100)
-    rigid_modes = RIGID_BODY_MODES
+    edges: tuple = eqx.field(static=True, default=("free",) * 4)
 
     def __init__(self, length, width, thickness, material=STEEL, holes_x=(), holes_y=(), line_mass_x=None,
                  line_mass_y=None, basis_size=10, quadrature_order=None, min_wall=MIN_WALL,
-                 damping=DEFAULT_STRUCTURAL_DAMPING):
+                 damping=DEFAULT_STRUCTURAL_DAMPING, edges=("free",) * 4):
+        edges = (edges,) * 4 if isinstance(edges, str) else tuple(edges)
+        if len(edges) != 4:
+            raise PdjaxInputError(f"edges = {edges!r} must give the edges x = 0, x = a, y = 0, y = b (4 values)")
+        for name, edge in zip(("x = 0", "x = a", "y = 0", "y = b"), edges):
+            if edge not in EDGES:
+                raise PdjaxInputError(f"edge {name} = {edge!r} is not one of {', '.join(map(repr, EDGES))}")
+        self.edges = edges
         self.length = check_range(length, "plate length", 0.0, lo_open=True, unit="m")
         self.width = check_range(width, "plate width", 0.0, lo_open=True, unit="m")
         self.thickness = check_range(thickness, "plate thickness", 0.0, lo_open=True, unit="m")
@@ -162,6 +187,24 @@ class Plate(AbstractStructure):
         self.damping = check_damping(damping)
 
     @property
+    def ends(self):
+        """The beam ends of the x- and y-functions: ((x = 0, x = a), (y = 0, y = b))."""
+        e = tuple(EDGES[k] for k in self.edges)
+        return e[:2], e[2:]
+
+    @property
+    def rigid_functions(self):
+        """Basis indices m·N + n of the rigid-body modes: X_mY_n with both rigid, degree ≤ 1."""
+        dx, dy = (_rigid_degrees(e) for e in self.ends)
+        pairs = [(i, j) for i in range(len(dx)) for j in range(len(dy)) if dx[i] + dy[j] <= 1]
+        return tuple(i * self.basis_size + j for i, j in sorted(pairs, key=lambda p: (dx[p[0]] + dy[p[1]], -p[0])))
+
+    @property
+    def rigid_modes(self):
+        """Rigid-body modes the edges allow (three for a free plate, none with a clamped edge)."""
+        return len(self.rigid_functions)
+
+    @property
     def flexural_rigidity(self):
         """D = Eh³/(12(1 − ν²)), N·m."""
         m = self.material
@@ -188,7 +231,7 @@ class Plate(AbstractStructure):
         return (True,) * len(self.holes_x) + (False,) * len(self.holes_y)
 
     def modes(self, count):
-        max_count = self.basis_size**2 - RIGID_BODY_MODES - 1
+        max_count = self.basis_size**2 - self.rigid_modes - 1
         check_range(count, "num_modes", 1.0, float(max_count))
         lm = concrete(jnp.concatenate([self.line_mass_x, self.line_mass_y]))
         if lm is not None and np.any(lm != 0.0):
@@ -253,12 +296,37 @@ class Plate(AbstractStructure):
         return points  # concrete (NumPy), also under jit
 
     def default_setup(self):
-        """The paper's plate points as fractions of the plan (off the nodal lines of its first
-        eight elastic modes): force at (1/15, 1/6), response at #1–#4."""
+        """Test points off the nodal lines of the first eight elastic modes: for a free plate
+        the paper's, as fractions of the plan (force at (1/15, 1/6), response at #1–#4);
+        otherwise the force and four responses where the smallest of the eight modes'
+        normalised |w| is largest on a 5 %-grid (``_off_node_points``; the paper's where the
+        plate is built under tracing)."""
+        if self.edges != ("free",) * 4 and concrete(self.length) is not None:
+            force, points = _off_node_points(self)
+            return TestSetup(jnp.asarray(force), jnp.asarray(points))
         fx = jnp.asarray([0.280, 0.205, 0.020, 0.280]) / 0.3
         fy = jnp.asarray([0.045, 0.280, 0.255, 0.255]) / 0.3
         return TestSetup(jnp.stack([0.02 / 0.3 * self.length, 0.05 / 0.3 * self.width]),
                          jnp.stack([fx * self.length, fy * self.width], axis=1))
+
+
+def _off_node_points(plate: Plate, modes=8, points=4, spacing=0.15):
+    """(force (2,), responses (points, 2)) in m: on a 5 %-grid of the plan, the force where
+    the smallest of the first ``modes`` elastic modes' |w| (each over its grid maximum) is
+    largest, then ``points`` responses likewise, each at least ``spacing`` of the plan from
+    the force and from each other."""
+    grid = np.linspace(0.05, 0.95, 19)
+    fx, fy = (a.ravel() for a in np.meshgrid(grid, grid, indexing="ij"))
+    _, coefficients = _mode_coefficients(plate, modes)
+    w = np.abs(np.asarray(_evaluate(plate, coefficients[:, plate.rigid_modes:], fx * plate.length,
+                                    fy * plate.width)[0]))
+    score = (w / w.max(axis=1, keepdims=True)).min(axis=0)
+    chosen = []
+    for _ in range(points + 1):
+        chosen.append(next(i for i in np.argsort(-score)
+                           if all(math.hypot(fx[i] - fx[j], fy[i] - fy[j]) >= spacing for j in chosen)))
+    xy = np.stack([fx[chosen] * float(plate.length), fy[chosen] * float(plate.width)], axis=1)
+    return xy[0], xy[1:]
 
 
 def stiffness_and_mass(plate: Plate):
@@ -270,18 +338,20 @@ def stiffness_and_mass(plate: Plate):
     a, b, h = plate.length, plate.width, plate.thickness
     mat = plate.material
     nu, rho, E = mat.poisson_ratio, mat.density, mat.youngs_modulus
-    ix = _integrals(0.0, a, a, n, q)
-    iy = _integrals(0.0, b, b, n, q)
+    ends_x, ends_y = plate.ends
+    ix = _integrals(0.0, a, a, n, q, ends_x)
+    iy = _integrals(0.0, b, b, n, q, ends_y)
     cross = jnp.kron(ix[2, 0], iy[2, 0].T)
     K = plate.flexural_rigidity * (jnp.kron(ix[2, 2], iy[0, 0]) + jnp.kron(ix[0, 0], iy[2, 2])
                                    + nu * (cross + cross.T) + 2.0 * (1.0 - nu) * jnp.kron(ix[1, 1], iy[1, 1]))
     M = rho * h * jnp.kron(ix[0, 0], iy[0, 0])
 
     def line(hole, mu, along_length, across_length, along_is_x):
-        across = beam_basis(0.5 * across_length + hole.lateral, across_length, n)[0]
+        along_ends, across_ends = (ends_x, ends_y) if along_is_x else (ends_y, ends_x)
+        across = beam_basis(0.5 * across_length + hole.lateral, across_length, n, across_ends)[0]
         point = jnp.outer(across, across)
-        full = _integrals(0.0, hole.length, along_length, n, q)
-        fill = _integrals(hole.fill_start, hole.fill_end, along_length, n, q)
+        full = _integrals(0.0, hole.length, along_length, n, q, along_ends)
+        fill = _integrals(hole.fill_start, hole.fill_end, along_length, n, q, along_ends)
         second_moment = math.pi * hole.radius**4 / 4.0 + math.pi * hole.radius**2 * hole.offset**2
         area = math.pi * hole.radius**2
         mass = -rho * area * full[0, 0] + mu * fill[0, 0]
@@ -313,7 +383,7 @@ def _hertz(eigenvalues):
 
 
 def natural_frequencies(plate: Plate):
-    """All N² Ritz natural frequencies, ascending, Hz (the first three are rigid, ≈ 0)."""
+    """All N² Ritz natural frequencies, ascending, Hz (the first ``rigid_modes`` ≈ 0)."""
     A, _ = _reduced(plate)
     return _hertz(jnp.linalg.eigvalsh(A))
 
@@ -333,13 +403,15 @@ def modes(plate: Plate):
 
 def elastic_frequencies(plate: Plate, count):
     """The first ``count`` (static) elastic natural frequencies (rigid modes dropped), Hz."""
-    return natural_frequencies(plate)[RIGID_BODY_MODES:RIGID_BODY_MODES + count]
+    r = plate.rigid_modes
+    return natural_frequencies(plate)[r:r + count]
 
 
 def elastic_modes(plate: Plate, count):
-    """``modes`` without the three rigid-body modes: (count,) Hz and (N², count) coefficients."""
+    """``modes`` without the rigid-body modes: (count,) Hz and (N², count) coefficients."""
     f, c = modes(plate)
-    return f[RIGID_BODY_MODES:RIGID_BODY_MODES + count], c[:, RIGID_BODY_MODES:RIGID_BODY_MODES + count]
+    r = plate.rigid_modes
+    return f[r:r + count], c[:, r:r + count]
 
 
 def evaluate(plate: Plate, coefficients, x, y):
@@ -367,8 +439,9 @@ def _fields(plate: Plate, coefficients, x, y, orders):
     """Σ c_mn X_m^(p)(x) Y_n^(q)(y) for each derivative order (p, q) in ``orders``."""
     n = plate.basis_size
     x, y = jnp.broadcast_arrays(jnp.asarray(x, jnp.float64), jnp.asarray(y, jnp.float64))
-    bx = beam_basis(x, plate.length, n)
-    by = beam_basis(y, plate.width, n)
+    ends_x, ends_y = plate.ends
+    bx = beam_basis(x, plate.length, n, ends_x)
+    by = beam_basis(y, plate.width, n, ends_y)
     c = jnp.asarray(coefficients)
     vector = c.ndim == 1
     c = c.reshape(n, n, -1)
@@ -377,22 +450,24 @@ def _fields(plate: Plate, coefficients, x, y, orders):
 
 
 def mode_coefficients(plate: Plate, num_modes):
-    """Ritz coefficients of the 3 rigid-body modes and the first ``num_modes`` elastic modes.
+    """Ritz coefficients of the rigid-body modes and the first ``num_modes`` elastic modes.
 
-    The rigid modes are the M-orthonormalised functions X_0Y_0, X_1Y_0, X_0Y_1 (exact zero
-    curvature: no eigensolver noise); the elastic ones are ``modes``' columns after the
-    three (numerically) zero eigenvalues. **Returns** ``(frequencies_hz, coefficients)``,
-    (3 + num_modes,) with zeros first and (N², 3 + num_modes), cᵀMc = I.
+    The rigid modes are the M-orthonormalised functions ``rigid_functions`` (exact zero
+    curvature: no eigensolver noise; a free plate's X_0Y_0, X_1Y_0, X_0Y_1); the elastic ones
+    are ``modes``' columns after the ``rigid_modes`` (numerically) zero eigenvalues.
+    **Returns** ``(frequencies_hz, coefficients)``, (r + num_modes,) with zeros first and
+    (N², r + num_modes), cᵀMc = I.
     """
-    n = plate.basis_size
+    n, r = plate.basis_size, plate.rigid_modes
     f, c = modes(plate)
+    elastic = slice(r, r + num_modes)
+    if not r:
+        return f[elastic], c[:, elastic]
     _, mass = stiffness_and_mass(plate)
-    select = jnp.eye(n * n)[:, jnp.array([0, n, 1])]
+    select = jnp.eye(n * n)[:, jnp.array(plate.rigid_functions)]
     lower = jnp.linalg.cholesky(select.T @ mass @ select)
     rigid = select @ jnp.linalg.inv(lower).T
-    elastic = slice(RIGID_BODY_MODES, RIGID_BODY_MODES + num_modes)
-    return (jnp.concatenate([jnp.zeros(RIGID_BODY_MODES), f[elastic]]),
-            jnp.concatenate([rigid, c[:, elastic]], axis=1))
+    return jnp.concatenate([jnp.zeros(r), f[elastic]]), jnp.concatenate([rigid, c[:, elastic]], axis=1)
 
 
 def _overlap(lo1, hi1, lo2, hi2):
@@ -426,3 +501,4 @@ def crossing_volume(hole_x, hole_y, plate: Plate, packing, order=16, packing_y=N
 
 
 _mode_coefficients = eqx.filter_jit(mode_coefficients)  # one compiled function, not many small eager ones
+_evaluate = eqx.filter_jit(evaluate)

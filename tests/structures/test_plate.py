@@ -16,6 +16,7 @@ from pdjax.structures.plate import (
     Plate,
     elastic_frequencies,
     evaluate,
+    mode_coefficients,
     modes,
     natural_frequencies,
     stiffness_and_mass,
@@ -69,6 +70,45 @@ def test_leissa_frequency_parameters(plain):
     assert np.all(lam >= LEISSA * (1 - 1e-4)), "Ritz values are upper bounds"
     # The symmetric pairs are degenerate to round-off.
     assert abs(lam[3] - lam[4]) < 1e-9 * lam[3] and abs(lam[5] - lam[6]) < 1e-9 * lam[5]
+
+
+#: Square plates, ν = 0.3, λ = ω a² √(ρh/D), by edges (x = 0, x = a, y = 0, y = b): Leissa,
+#: Vibration of Plates (NASA SP-160, 1969) and The free vibration of rectangular plates
+#: (J. Sound Vib. 31, 1973); all simply supported: λ = π²(m² + n²) exactly.
+LEISSA_EDGES = {
+    ("simply-supported",) * 4: [2 * math.pi**2, 5 * math.pi**2, 5 * math.pi**2, 8 * math.pi**2, 10 * math.pi**2],
+    ("clamped",) * 4: [35.992, 73.413, 73.413, 108.27, 131.64],
+    ("clamped", "free", "free", "free"): [3.492, 8.525, 21.43, 27.33, 31.11],
+    ("simply-supported", "simply-supported", "free", "free"): [9.631, 16.13, 36.73, 38.95, 46.74],
+    ("simply-supported", "free", "simply-supported", "free"): [3.369, 17.41, 19.37, 38.29, 51.32],
+}
+#: Rigid-body modes the edges leave: a simply supported edge alone lets the plate turn about it.
+RIGID_EDGES = {("simply-supported", "free", "free", "free"): 1, ("simply-supported", "simply-supported", "free", "free"): 0,
+               ("free",) * 4: 3, ("clamped", "free", "free", "free"): 0}
+
+
+@pytest.mark.parametrize("edges", LEISSA_EDGES)
+def test_edge_conditions_against_leissa(edges):
+    plate = Plate(SIDE, SIDE, H, Material(RHO, E, NU), basis_size=14, edges=edges)
+    f = np.asarray(_freqs(plate))
+    assert plate.rigid_modes == 0 and f[0] > 0.0
+    np.testing.assert_allclose(frequency_parameter(f[:5]), LEISSA_EDGES[edges], rtol=5e-3)
+
+
+@pytest.mark.parametrize("edges", RIGID_EDGES)
+def test_rigid_body_modes_follow_the_edges(edges):
+    plate = Plate(SIDE, SIDE, H, Material(RHO, E, NU), basis_size=8, edges=edges)
+    f = np.asarray(_freqs(plate))
+    r = RIGID_EDGES[edges]
+    assert plate.rigid_modes == r and np.sum((f / f[r]) ** 2 < 1e-8) == r
+    _, coefficients = mode_coefficients(plate, 2)
+    _, mass = stiffness_and_mass(plate)
+    np.testing.assert_allclose(coefficients.T @ mass @ coefficients, np.eye(r + 2), atol=1e-9)
+
+
+def test_an_unknown_edge_is_one_line():
+    with pytest.raises(PdjaxInputError, match=r"^edge y = 0 = 'glued' is not one of 'free', 'clamped'"):
+        Plate(SIDE, SIDE, H, STEEL, edges=("free", "free", "glued", "free"))
 
 
 def test_three_rigid_body_modes(plain, drilled):
@@ -277,3 +317,16 @@ def test_modes_are_the_leading_ritz_eigenpairs(plate):
     reference = modal_frf(freqs, omega, zeta, phi_m, phi_e)
     h = modal_frf(freqs, m.omega, zeta, plate.deflection(m, measurement[1]), plate.deflection(m, excitation))
     assert float(jnp.max(jnp.abs(h - reference) / jnp.abs(reference))) < 1e-8
+
+
+def test_default_points_of_a_clamped_plate_see_every_mode():
+    """Off the free plate's fractions: no default point on a clamped edge or a nodal line."""
+    plate = Plate(SIDE, 0.8 * SIDE, H, STEEL, basis_size=8, edges=("clamped", "free", "clamped", "free"))
+    setup = plate.default_setup()
+    points = np.concatenate([np.asarray(setup.excitation)[None], np.asarray(setup.measurement)])
+    _, coefficients = mode_coefficients(plate, 8)
+    w = np.abs(np.asarray(_evaluate(plate, coefficients, points[:, 0], points[:, 1])[0]))
+    peak = np.abs(np.asarray(_evaluate(plate, coefficients, *np.meshgrid(np.linspace(0, SIDE, 31),
+                                                                          np.linspace(0, 0.8 * SIDE, 31)))[0]))
+    assert np.all(w >= 0.05 * peak.reshape(8, -1).max(axis=1)[:, None])
+    assert len({tuple(p) for p in np.round(points, 6)}) == 5
