@@ -1,16 +1,27 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
 # %% [markdown]
 # # pdjax quickstart: the paper's beam, empty and filled
 #
-# A percent-format notebook (open it in Jupyter with jupytext, or run it as a script).
+# A percent-format notebook (open it in Jupyter through jupytext, or run it as a script).
 # Set `PDJAX_NOTEBOOK_SMALL=1` for the reduced version the test suite runs (fewer modes,
 # coarser lines, a shorter simulation). Figures go to `out/notebooks/`.
 
 # %%
 import os
 
-import matplotlib
-
-matplotlib.use("Agg")
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
@@ -20,9 +31,11 @@ jax.config.update("jax_enable_x64", True)  # pdjax computes in float64: before i
 from pdjax import io  # noqa: E402
 from pdjax.bed.material import TUNGSTEN_CARBIDE  # noqa: E402
 from pdjax.bed.packing import ParticleBed, particle_mass  # noqa: E402
+from pdjax.model.excitation import TEST_FORCE_RMS  # noqa: E402
 from pdjax.model.linear import linear_frf  # noqa: E402
 from pdjax.model.response import frf_damping, linear_damping  # noqa: E402
 from pdjax.paper.specimens import paper_beam  # noqa: E402
+from pdjax.plot import frf_figure  # noqa: E402
 from pdjax.tasks import calibration  # noqa: E402
 
 SMALL = os.environ.get("PDJAX_NOTEBOOK_SMALL") == "1"
@@ -63,12 +76,10 @@ for k in range(count):
 
 # %%
 freqs = np.arange(150.0, 2400.0 if SMALL else 5200.0, 1.0)
-fig, ax = plt.subplots(figsize=(8, 4))
-for label, s in (("empty holes", empty), ("0.5 mm WC, Θ = 90 %", filled)):
-    ax.semilogy(freqs, np.abs(np.asarray(linear_frf(s, freqs)[0])), lw=0.8, label=label)
-ax.set(xlabel="frequency (Hz)", ylabel="|accelerance| (m/s²/N)", title="Point #1, linearised model")
-ax.legend()
-io.save_figure(fig, os.path.join(OUT, "01_frf.png"))
+curves = [(label, np.asarray(linear_frf(s, freqs)[0])) for label, s in (("empty holes", empty),
+                                                                          ("0.5 mm WC, Θ = 90 %", filled))]
+frf_figure(freqs, curves, title=f"Point #1, linear route, {TEST_FORCE_RMS:g} N RMS",
+           resonances_hz=np.asarray(f_filled), path=os.path.join(OUT, "01_frf.png"))
 
 # %% [markdown]
 # The same test simulated in the time domain (diffrax): random force, H1 accelerance,
@@ -89,7 +100,7 @@ idx = np.arange(1, count + 1)
 ax.semilogy(idx, np.asarray(z_empty), "o-", label="empty")
 ax.semilogy(idx, np.asarray(z_filled), "s-", label="filled (linearised)")
 ax.semilogy(idx, np.asarray(est.zeta), "^", label="filled (time domain)")
-ax.set(xlabel="mode", ylabel="ζ", title="Modal damping, 0.5 mm WC, Θ = 90 %")
+ax.set(xlabel="mode", ylabel="ζ", title=f"Modal damping, 0.5 mm WC, Θ = 90 % ({TEST_FORCE_RMS:g} N RMS)")
 ax.legend()
 io.save_figure(fig, os.path.join(OUT, "01_damping.png"))
 assert np.all(np.asarray(z_filled) > np.asarray(z_empty) * 0.9)

@@ -1,5 +1,7 @@
-"""Every notebook in notebooks/ runs top to bottom (percent-format scripts, jupytext-style),
-in its reduced form (PDJAX_NOTEBOOK_SMALL=1), each in a fresh process; any error fails."""
+"""Every notebook in notebooks/ runs top to bottom (percent-format scripts with a jupytext
+header), in its reduced form (PDJAX_NOTEBOOK_SMALL=1), each in a fresh process, headless
+(MPLBACKEND=Agg: the notebooks choose no backend, so Jupyter shows their figures inline);
+any error fails."""
 
 import os
 import pathlib
@@ -13,6 +15,18 @@ NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("[0
 
 def test_there_are_four_notebooks():
     assert [p.name[:2] for p in NOTEBOOKS] == ["01", "02", "03", "04"]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebooks_open_as_jupytext_percent_notebooks(path):
+    """The jupytext header (a comment block) that makes Jupyter open the file as a notebook,
+    ``# %%`` cells, and no backend forced on the notebook's figures."""
+    text = path.read_text()
+    head = text.split("\n# ---\n", 1)[0] + "\n# ---\n"
+    assert text.startswith("# ---\n# jupyter:\n#   jupytext:\n")
+    assert "format_name: percent" in head and "formats: py:percent" in head and "kernelspec:" in head
+    assert text.count("\n# %%") >= 3
+    assert "matplotlib.use(" not in text
 
 
 @pytest.mark.slow

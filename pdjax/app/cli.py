@@ -278,14 +278,11 @@ def _simulate(args):
 def _simulate_outputs(args, out, r, config, header, columns):
     import os
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
     from pdjax import io
     from pdjax.model.frf import welch_h1
+    from pdjax.plot import frf_figure
 
     kind, fs = args.excitation, args.sample_rate
     io.write_csv(os.path.join(out, "timeseries.csv"), header, columns)
@@ -303,19 +300,14 @@ def _simulate_outputs(args, out, r, config, header, columns):
                   {**io.provenance(config), "energy_J": ledger, "stored_J": float(r.stored[-1]),
                    "max_ledger_residual": float(np.max(np.abs(r.ledger_residual()))),
                    "num_steps": int(r.num_steps)})
-    fig, ax = plt.subplots(figsize=(8, 4))
     lo, hi = {"random": (50.0, args.band_hz), "sweep": sorted((args.frequency_hz, args.f1_hz))}.get(kind,
                                                                                                 (50.0, fs / 2))
     band = (freqs >= max(lo, 50.0)) & (freqs <= hi)  # only where the force has energy
-    for i in range(h.shape[0]):
-        ax.semilogy(freqs[band], np.abs(h[i][band]), lw=0.8, label=f"point #{i + 1}")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("|accelerance| (m/s²/N)")
-    ax.set_title(f"H1 accelerance, {kind} excitation")
-    ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
-    io.save_figure(fig, os.path.join(out, "frf.png"))
-    plt.close(fig)
+    bed = "empty holes" if args.empty else f"{args.diameter_mm} mm {args.material}, packing {args.packing:.0%}"
+    level = f"{args.amplitude:g} N {'RMS' if kind == 'random' else 'peak'}"
+    frf_figure(freqs[band], [(f"point #{i + 1}", h[i][band]) for i in range(h.shape[0])],
+               title=f"H1 accelerance, time domain, {kind} excitation, {level}; {bed}",
+               path=os.path.join(out, "frf.png"))
 
 
 #: Most output samples one ``simulate`` run may write (duration × sample rate): 2²⁴, 17 min at 16 kHz.

@@ -131,21 +131,28 @@ def _beam_csv(path, record):
     io.write_text(path, buf.getvalue())
 
 
-def _beam_plots(out_dir, record, space):
-    import matplotlib
+def _route_title(record):
+    """The closure, route and test level of a study, for figure titles."""
+    problem = record.get("problem", {})
+    closure, level = problem.get("closure"), problem.get("force_rms_n")
+    return ", ".join(t for t in ((f"{closure} closure" if closure else None), "linear route",
+                                 (f"{level:g} N RMS" if level is not None else None)) if t)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def _beam_plots(out_dir, record, space):
+    from matplotlib.figure import Figure
     from matplotlib.patches import Circle, Polygon, Rectangle
 
     from pdjax.bed.packing import fill_height
 
-    convergence_figure(out_dir, record, f"convergence, objective {record['objective']['name']}")
+    convergence_figure(out_dir, record, f"convergence, objective {record['objective']['name']} "
+                                        f"({_route_title(record)})")
 
     best = record["optimum"]
     p = best["physical"]
     mm = 1e3
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6.5), gridspec_kw={"height_ratios": [1.3, 1]})
+    fig = Figure(figsize=(8, 6.5), layout="constrained")
+    a1, a2 = fig.subplots(2, 1, gridspec_kw={"height_ratios": [1.3, 1]})
     a1.add_patch(Rectangle((-space.width / 2 * mm, -space.height / 2 * mm), space.width * mm,
                            space.height * mm, fc="0.85", ec="k"))
     for i in range(space.holes):
@@ -172,9 +179,9 @@ def _beam_plots(out_dir, record, space):
     a2.set_yticks(range(space.holes), [f"hole {i}" for i in range(space.holes)])
     a2.set_xlabel("position along the beam (mm)")
     a2.set_title("fill extents")
-    fig.tight_layout()
+    fig.suptitle(f"objective {record['objective']['name']} = {best['objective']:.4g} ({_route_title(record)})",
+                 fontsize=10)
     io.save_figure(fig, os.path.join(out_dir, "design.png"))
-    plt.close(fig)
 
 
 def _beam_describe(record):
@@ -233,26 +240,28 @@ def _plate_csv(path, record):
 
 def _plate_plots(out_dir, record, space):
     import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
 
     EXCITATION_XY, MEASUREMENT_XY = np.asarray(paper.PLATE_SETUP.excitation), np.asarray(paper.PLATE_SETUP.measurement)
 
     sign = -1 if record["objective"]["sense"] == "max" else 1
-    convergence_figure(out_dir, record, f"plate, convergence, objective {record['objective']['name']}",
+    convergence_figure(out_dir, record, f"plate, convergence, objective {record['objective']['name']} "
+                                        f"({_route_title(record)})",
                        [(sign * math.log(p["objective"]), "k" if k == "partial" else "0.5", f"paper {p['name']}")
                         for k, p in record["paper_arrangements"].items()])
 
     mm, side = 1e3, space.length
     norm = Normalize(space.packing_min if space.packing_min < 1 else 0.0, 1.0)
-    cmap = plt.get_cmap("viridis")
+    cmap = matplotlib.colormaps["viridis"]
     panels = [("optimum", record["optimum"]), ("paper", record["paper_arrangements"]["partial"])]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 5.6))
+    fig = Figure(figsize=(11, 6.0), layout="constrained")
+    axes = fig.subplots(1, 2)
     for a, (kind, s) in zip(axes, panels):
         p = s["physical"]
-        a.add_patch(plt.Rectangle((0, 0), side * mm, side * mm, fc="0.92", ec="k"))
+        a.add_patch(Rectangle((0, 0), side * mm, side * mm, fc="0.92", ec="k"))
         n = space.holes_per_direction
         for i, lateral in enumerate(space.laterals):
             c = (0.5 * side + lateral) * mm
@@ -281,10 +290,10 @@ def _plate_plots(out_dir, record, space):
                  else f"paper's {s['name']}: WC, d = 0.5 mm")
         a.set_title(f"{title}\n{s['particle_mass_kg'] * 1e3:.1f} g, {record['objective']['name']} = "
                     f"{s['objective']:.4g}", fontsize=9)
-    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes, shrink=0.7, label="packing ratio Θ")
-    fig.suptitle("fill extents per hole (bars; holes start at x = 0 / y = 0)")
+    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=axes, shrink=0.7, label="packing ratio Θ")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", fontsize=8, frameon=False)
+    fig.suptitle(f"fill extents per hole (bars; holes start at x = 0 / y = 0); {_route_title(record)}")
     io.save_figure(fig, os.path.join(out_dir, "design.png"))
-    plt.close(fig)
 
 
 def _plate_describe(record):
@@ -703,24 +712,21 @@ def budget_rows(w, record):
 
 def convergence_figure(out_dir, record, title, references=()):
     """``convergence.png``: the loss of every run against iteration, with horizontal
-    ``references`` ((value, colour, label), in loss units)."""
-    import matplotlib
+    ``references`` ((value, colour, label), in loss units); the legend beside the axes."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = Figure(figsize=(8.5, 4), layout="constrained")
+    ax = fig.add_subplot()
     for r in record["runs"]:
         ax.plot(range(1, len(r["history"]) + 1), r["history"], lw=1, label=f"{r['material']} start {r['start'] + 1}")
     for value, colour, label in references:
         ax.axhline(value, ls="--", lw=0.8, color=colour, label=label)
     ax.set_xlabel("iteration")
     ax.set_ylabel("loss (" + ("−ln" if record["objective"]["sense"] == "max" else "ln") + " objective)")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     io.save_figure(fig, os.path.join(out_dir, "convergence.png"))
-    plt.close(fig)
 
 
 def describe(record):

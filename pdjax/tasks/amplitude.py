@@ -86,38 +86,41 @@ def _finite_or_none(values):
 
 def plot(result, path):
     """ζ against force level per mode (log–log) over the bed's regime: RMS wall acceleration
-    Γ_rms at the bed and lifted fraction χ, with the levels where Γ_rms ≥ 1 g shaded."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Γ_rms at the bed and lifted fraction χ, with the levels where Γ_rms ≥ 1 g shaded; the
+    legends beside the axes, off the data. Drawn on a ``matplotlib.figure.Figure`` (no
+    ``pyplot``, no backend needed). **Returns** ``path``."""
+    from matplotlib.figure import Figure
 
     from pdjax import io
 
     force = np.asarray(result["force_rms_n"])
     gamma = np.asarray(result["gamma_rms"])
-    fig, (ax, reg) = plt.subplots(2, 1, figsize=(7.0, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]})
+    fig = Figure(figsize=(8.6, 6.5), layout="constrained")
+    ax, reg = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1.4]})
     for m in result["modes"]:
         zeta, freq = (np.array(m[k], dtype=float) for k in ("zeta", "frequency_hz"))  # None -> NaN: a gap
-        ax.loglog(force, zeta, "o-", label=f"mode {m['mode']} ({np.nanmedian(freq):.0f} Hz)")
+        label = f"mode {m['mode']}" + (f" ({np.nanmedian(freq):.0f} Hz)" if np.isfinite(freq).any() else "")
+        ax.loglog(force, zeta, "o-", label=label)
     lifted = gamma >= 1.0
     for a in (ax, reg):
         if lifted.any():
-            a.axvspan(force[np.argmax(lifted)], force[-1], color="0.9", zorder=0)
-        a.axvline(result["paper_level_n"], color="k", ls=":", lw=1)
+            a.axvspan(force[np.argmax(lifted)], force[-1], color="0.9", zorder=0, label="Γ_rms ≥ 1 g")
+        a.axvline(result["paper_level_n"], color="k", ls=":", lw=1, label=f"the paper's {result['paper_level_n']:g} N")
+        a.grid(True, which="both", alpha=0.2)
     ax.set_ylabel("damping ratio ζ")
-    ax.set_title(f"{result['structure']}: {result['diameter_mm']} mm {result['material']}, Θ = {result['packing']}"
-                 f" (dotted: the paper's {result['paper_level_n']:g} N; shaded: Γ_rms ≥ 1 g)", fontsize=9)
-    ax.legend(fontsize=7, loc="best")
+    ax.set_title(f"{result['structure']}: {result['diameter_mm']} mm {result['material']}, Θ = {result['packing']}; "
+                 f"granular closure, linear route, {force.min():g}–{force.max():g} N RMS", fontsize=10)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     reg.loglog(force, gamma, "k.-", label="Γ_rms at the bed (g)")
     reg.loglog(force, np.maximum(result["lifted_fraction"], 1e-6), "r.-", label="lifted fraction χ")
     reg.axhline(1.0, color="0.5", lw=0.8)
     reg.set_ylim(1e-4, None)
     reg.set_xlabel("random force, N RMS (0–6.4 kHz)")
-    reg.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
+    handles, labels = reg.get_legend_handles_labels()
+    keep = [i for i, t in enumerate(labels) if t.startswith(("Γ_rms at", "lifted"))]  # the rest are above
+    reg.legend([handles[i] for i in keep], [labels[i] for i in keep], fontsize=7, loc="upper left",
+               bbox_to_anchor=(1.01, 1.0), frameon=False)
     io.save_figure(fig, path)
-    plt.close(fig)
     return path
 
 
