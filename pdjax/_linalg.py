@@ -7,8 +7,11 @@ computation or from two devices' computations in one process, their waits can ta
 worker and the process hangs: observed here with ``zgetrf`` under two forced host devices
 and with ``dgesdd`` (15 independent batched fits under ``vmap``); the same re-entrancy wedge
 is reported for XLA's FFT. The routines below are plain XLA operations, so they cannot
-wedge. ``solve`` uses LAPACK while this process has one device (it is 2–4× faster there
-and a chain of solves never overlaps) and the plain LU otherwise; ``lstsq3`` (the
+wedge. ``tests/leaf/test_linalg.py`` reproduces the wedge (a batched ``zgetrf`` under
+``shard_map`` on two host devices, in a child process pinned to two CPUs) as an expected
+failure: it turns into a failure once a jax release no longer hangs, and this workaround can
+go. ``solve`` uses LAPACK while this process has one device (it is 2–4× faster there and a
+chain of solves never overlaps) and the plain LU otherwise; ``lstsq3`` (the
 half-power fit's three columns) is always plain. Derivatives: ``solve`` goes through
 ``lax.custom_linear_solve`` (implicit differentiation; the factors are not differentiated,
 as in ``jnp.linalg.solve``), ``lstsq3`` through its arithmetic.
