@@ -88,13 +88,26 @@ def _system(args, bed, closure=None, structure=None):
     kwargs = {"calibrated": not getattr(args, "uncalibrated", False)}
     if closure is not None:
         kwargs = {**closure.parameters(), "structure": structure}
-    if getattr(args, "closure", "contact") == "granular":
+    granular = getattr(args, "closure", "contact") == "granular"
+    if granular:
         from pdjax.bed.closure import load_granular
         from pdjax.tasks.closure_fit import specimen_kwargs
 
-        kwargs = specimen_kwargs(args.structure, args.num_modes, load_granular())
+        kwargs = specimen_kwargs(args.structure if args.specimen is None else "user", args.num_modes,
+                                 load_granular())
+    if args.specimen is not None:  # a structure file's (--config)
+        kwargs.pop("structure", None)
+        return args.specimen.system(bed, args.num_modes, **kwargs)
     return paper.specimen_system(args.structure, bed, args.num_modes, getattr(args, "arrangement", None),
                                  getattr(args, "partial_fraction", None), **kwargs)
+
+
+def _protocol(args):
+    """How damping is read off the command's structure: the paper specimen's or the structure
+    file's (``pdjax.tasks.structure_file.PROTOCOLS``)."""
+    from pdjax import paper
+
+    return paper.PROTOCOLS[args.structure] if args.specimen is None else args.specimen.protocol
 
 
 def _resolve_structure(args):
@@ -103,10 +116,18 @@ def _resolve_structure(args):
     from pdjax import paper
     from pdjax._validate import PdjaxInputError, check_range
 
-    _check_structure(args.structure)
-    protocol = paper.PROTOCOLS[args.structure]
+    if args.specimen is None:
+        _check_structure(args.structure)
+    protocol = _protocol(args)
     args.num_modes = protocol.model_modes if args.num_modes is None else args.num_modes
     fraction = getattr(args, "partial_fraction", None)
+    if args.specimen is not None:  # a structure file's: every hole as the file says, any test point
+        if args.arrangement is not None or fraction is not None:
+            raise PdjaxInputError("--arrangement and --partial-fraction apply to the paper's plate, not to a "
+                                  "structure file (its [[holes]] give the fill)")
+        args.point = protocol.default_point if args.point is None else args.point
+        check_range(args.point, "--point", 1, protocol.points)
+        return
     if not protocol.arrangements:
         if args.arrangement is not None or args.point is not None or fraction is not None:
             raise PdjaxInputError("--arrangement, --partial-fraction and --point apply to --structure plate only")
@@ -136,6 +157,8 @@ def _damping(args):
     from pdjax.tasks.calibration import SETTINGS
 
     _resolve_structure(args)
+    if args.out is not None:
+        io.writable_folder(args.out)
     bed = _bed(args)
     granular = args.closure == "granular"
     if granular and args.uncalibrated:
@@ -149,7 +172,7 @@ def _damping(args):
 
         level = TEST_LEVEL_N if granular else SETTINGS["force_rms_n"]
     check_range(level, "--force-rms", *FORCE_RANGE, unit="N RMS")
-    protocol = paper.PROTOCOLS[args.structure]
+    protocol = _protocol(args)
     count = protocol.reported_modes
     check_range(args.num_modes, "--num-modes", count, protocol.max_modes)
     system = _system(args, bed)
@@ -167,7 +190,7 @@ def _damping(args):
         else:  # with the calibrated closure's uncertainty, by the delta method (docs/MODEL.md §13)
             from pdjax.tasks import calibration
 
-            specimen = paper.specimen(args.structure)  # concrete: its checks run while tracing
+            specimen = paper.specimen(args.structure) if args.specimen is None else None  # concrete: checks run
 
             def run(theta):
                 sys_theta = _system(args, bed, calibration.from_unconstrained(theta), specimen)
@@ -192,7 +215,7 @@ def _damping(args):
     zeta_std = None if zeta_std is None else np.asarray(zeta_std)
     route = result.route
     bad = [k + 1 for k in range(len(z)) if not np.isfinite(z[k])]
-    if bad and not protocol.arrangements:
+    if bad and not protocol.arrangements and args.specimen is None:
         lows, highs = bands
         where = ", ".join(f"mode {k} ({lows[k - 1]:.0f}-{highs[k - 1]:.0f} Hz)" for k in bad)
         cause = ("has no resonance peak of its own in its band: it has merged with the particle bed's "
@@ -211,12 +234,19 @@ def _damping(args):
         "route": route, "material": args.material, "calibrated": not args.uncalibrated,
         "closure": args.closure, "force_rms_n": float(level),
     }
+    if args.specimen is not None:
+        out.update({"structure_file": args.specimen.path, "measurement_point": args.point, "unresolved_modes": bad})
     if protocol.arrangements:
         out.update({"arrangement": args.arrangement, "measurement_point": args.point, "unresolved_modes": bad})
     # options of other specimens are left out of the configuration (the beam's hash is unchanged)
     specimen_only = ("arrangement", "point", "partial_fraction")
-    out.update(io.provenance({k: v for k, v in vars(args).items()
-                              if k != "func" and not (k in specimen_only and v is None)}))
+    config = {k: v for k, v in vars(args).items()
+              if k not in ("func", "specimen") and not (k in specimen_only and v is None)}
+    if args.specimen is not None:
+        config["structure_file"] = args.specimen.table
+    out.update(io.provenance(config))
+    if args.out is not None:
+        _damping_outputs(args, result, out)
     if args.json:
         print(json.dumps(out))
         return
@@ -233,6 +263,50 @@ def _damping(args):
     if any(m["point_weight"] is not None and m["point_weight"] < 1.0 for m in out["modes"]):
         print("* no clear peak at the measurement point (the beds damp the mode into a flank): zeta from the "
               "mode's own coordinate, in part or in full (point_weight in --json; docs/MODEL.md §8)")
+
+
+def _frf_csv(path, freqs, h, coherence=None):
+    """frf.csv: the accelerance (and coherence) at every point, one column per quantity and point."""
+    from pdjax import io
+
+    names = ("accelerance_re_m_s2_per_n", "accelerance_im_m_s2_per_n") + (("coherence",) if coherence is not None
+                                                                        else ())
+    columns = [freqs]
+    for i in range(h.shape[0]):
+        columns += [h[i].real, h[i].imag] + ([coherence[i]] if coherence is not None else [])
+    io.write_csv(path, ["frequency_hz"] + [f"{n}_point{i + 1}" for i in range(h.shape[0]) for n in names], columns)
+
+
+def _damping_outputs(args, result, out):
+    """``damping --out``: frf.uff (UFF58, one accelerance set per measurement point, coherence on
+    the simulated test), frf.csv, damping.csv, provenance.json and frf.png, appearing together."""
+    import os
+
+    import numpy as np
+
+    from pdjax import io, uff
+    from pdjax.plot import frf_figure
+
+    freqs, h = np.asarray(result.freqs), np.asarray(result.frfs)
+    coherence = None if result.coherences is None else np.asarray(result.coherences)
+    modes = out["modes"]
+    title = (f"{args.structure}, {args.diameter_mm:g} mm {args.material}, packing {args.packing:g}: "
+             f"{out['route']} route, {out['force_rms_n']:g} N RMS")
+
+    def column(key):
+        return [np.nan if m[key] is None else m[key] for m in modes]
+
+    with io.staged_folder(args.out) as stage:  # the files appear together or not at all
+        uff.write_frf(os.path.join(stage, "frf.uff"), freqs, h, coherence, description=title)
+        _frf_csv(os.path.join(stage, "frf.csv"), freqs, h, coherence)
+        io.write_csv(os.path.join(stage, "damping.csv"), ["mode", "frequency_hz", "zeta", "zeta_std", "point_weight"],
+                     [[m["mode"] for m in modes]] + [column(k) for k in ("frequency_hz", "zeta", "zeta_std",
+                                                                         "point_weight")])
+        io.write_provenance(stage, out["config"])
+        frf_figure(freqs, [(f"point #{k + 1}", h[k]) for k in range(h.shape[0])], title=title,
+                   resonances_hz=[m["frequency_hz"] for m in modes], path=os.path.join(stage, "frf.png"))
+    if not args.json:
+        print(f"wrote frf.uff, frf.csv, damping.csv, {io.PROVENANCE}, frf.png to {args.out}", file=sys.stderr)
 
 
 def _simulate(args):
@@ -264,6 +338,8 @@ def _simulate(args):
               "duration_s": args.duration, "sample_rate_hz": fs, "seed": args.seed, "num_modes": args.num_modes,
               "frequency_hz": args.frequency_hz, "f1_hz": args.f1_hz, "band_hz": args.band_hz,
               "resolution_hz": args.resolution_hz, "max_steps": max_steps}
+    if args.specimen is not None:
+        config["structure_file"] = args.specimen.table
     columns = [r.ts, r.force]
     header = ["time_s", "force_n"]
     for i in range(r.displacement.shape[0]):
@@ -424,21 +500,42 @@ def _modes(args):
         raise PdjaxInputError(f"--count = {args.count} is outside the allowed range [1, 20] (dimensionless)")
     from pdjax import paper
 
-    structure = paper.specimen(args.structure)
+    if args.specimen is None:
+        _check_structure(args.structure)
+    structure = paper.specimen(args.structure) if args.specimen is None else args.specimen.structure
     f = np.asarray(structure.modes(args.count).omega[structure.rigid_modes:]) / (2.0 * math.pi)
     out = {"structure": args.structure, "frequencies_hz": [float(x) for x in f]}
+    if args.specimen is not None:
+        out["structure_file"] = args.specimen.path
     print(json.dumps(out) if args.json else "\n".join(f"{k + 1:>3} {x:10.2f} Hz" for k, x in enumerate(f)))
 
 
 def _calibrate(args):
+    from pdjax import io
+    from pdjax._validate import PdjaxInputError, check_range
     from pdjax.tasks import calibration
 
     def say(text):
         if not args.quiet:
             print(text, file=sys.stderr, flush=True)
 
-    result = calibration.run(args.out, leave_one_out_refits=args.leave_one_out, max_steps=args.max_steps,
-                             tol=args.tol, without=args.without, start=args.start, progress=say)
+    if (args.measured is None) != (args.cases is None):
+        raise PdjaxInputError("--measured FILE.uff and --cases CASES.toml go together")
+    if args.measured is not None:
+        if args.without is not None or args.leave_one_out or args.start is not None:
+            raise PdjaxInputError("--without, --leave-one-out and --start apply to the Table-4 calibration, "
+                                  "not to --measured")
+        from pdjax.tasks import measured
+
+        out = "out/calibrate" if args.out is None else args.out
+        io.writable_folder(out)
+        check_range(args.max_steps, "--max-steps", 1, 1000, unit="steps")
+        measured.run(args.measured, args.cases, out, max_steps=args.max_steps, tol=args.tol, progress=say)
+        print(f"wrote calibration.json, measured.csv, {io.PROVENANCE} to {out}")
+        return
+    result = calibration.run(args.out or calibration.RECORD, leave_one_out_refits=args.leave_one_out,
+                             max_steps=args.max_steps, tol=args.tol, without=args.without, start=args.start,
+                             progress=say)
     if args.without is not None:  # one refit of a leave-one-out: its prediction, the last stdout line
         print(json.dumps(result))
 
@@ -497,7 +594,7 @@ def _amplitude(args):
             print(f"  [{i}/{n}] {force:.3g} N", file=sys.stderr, flush=True)
 
     result = amplitude.curves(args.structure, args.diameter_mm, args.packing, levels, material=args.material,
-                              progress=say)
+                              progress=say, specimen=args.specimen)
     import os
 
     with io.staged_folder(args.out) as stage:  # both files or neither
@@ -674,6 +771,7 @@ def build_parser():
     parser.add_argument("--no-cache", action="store_true",
                         help="no persistent compilation cache (default: on, in $XDG_CACHE_HOME/pdjax/jax or "
                              "~/.cache/pdjax/jax; PDJAX_CACHE_DIR moves it, PDJAX_NO_CACHE=1 turns it off)")
+    parser.set_defaults(specimen=None)  # a structure file's Specimen (--config), else the paper's --structure
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     parser.commands = commands = {}  # name: subcommand parser
     p = _command(sub, commands, "audit", "magnitude audit of each damping mechanism on the paper's beam",
@@ -700,8 +798,15 @@ def build_parser():
                  "optimise/calibrate.py and `pdjax reproduce --recalibrate` do.")
     p.add_argument("--leave-one-out", action="store_true",
                    help="also refit without each configuration and predict it (each refit in a fresh process)")
-    p.add_argument("--out", default="pdjax/data/calibration.json",
-                   help="where to write the record (default pdjax/data/calibration.json)")
+    p.add_argument("--out", default=None,
+                   help="where to write the record (default pdjax/data/calibration.json); with --measured, the "
+                        "output folder (default out/calibrate)")
+    p.add_argument("--measured", metavar="FILE.uff", default=None,
+                   help="fit to your own measured FRFs instead: a universal file (dataset 58) of accelerance, "
+                        "mobility or receptance, with --cases")
+    p.add_argument("--cases", metavar="CASES.toml", default=None,
+                   help="with --measured: which configuration each FRF set measures ([[case]] tables of set or "
+                        "name, diameter_mm, packing; see pdjax.tasks.measured)")
     p.add_argument("--max-steps", type=int, default=40, help="L-BFGS steps at most (default 40)")
     p.add_argument("--tol", type=float, default=1e-7, help="stop when the loss improves by less (default 1e-7)")
     p.add_argument("--without", metavar="D_MM,THETA", type=_pair, default=None,
@@ -752,6 +857,9 @@ def build_parser():
     p.add_argument("--peak", choices=("fit", "lines"), default="fit",
                    help="half-power of a least-squares single-mode fit (default) or of interpolated line crossings")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="also write frf.uff (UFF58 accelerance at every measurement point, for test-lab "
+                        "software), frf.csv, damping.csv, provenance.json and frf.png to DIR")
     p.set_defaults(func=_damping)
 
     p = _command(sub, commands, "simulate", "time series, FRF and energy ledger of one run, with a plot",
@@ -856,6 +964,8 @@ def build_parser():
 
     p = _command(sub, commands, "modes", "natural frequencies of the drilled structure with empty holes",
                  "Natural frequencies of the paper's drilled beam or plate with empty holes.")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="TOML file: your own structure ([structure], [[holes]]; pdjax.tasks.structure_file) or option values")
     p.add_argument("--structure", default="beam", help="beam (the paper's test beam) or plate (its test plate)")
     p.add_argument("--count", type=int, default=5, help="number of elastic modes (default 5)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -873,9 +983,19 @@ def apply_config(parser, args, argv):
     if command is None:
         return args
     if getattr(args, "config", None) is not None and not getattr(args, "own_config", False):
+        from pdjax import io
         from pdjax.app.config import read_options
 
-        command.set_defaults(**read_options(args.config, config_options(command)))
+        table, defaults = io.read_toml(args.config), {}
+        options = config_options(command)
+        if any(k in table for k in ("structure", "holes", "bed")):  # your own structure (pdjax.tasks.structure_file)
+            from pdjax.tasks import structure_file
+
+            specimen = structure_file.from_table(table, args.config)
+            defaults = {"specimen": specimen, "structure": specimen.kind,
+                        **structure_file.bed_defaults(args.config, table)}
+            table = {k: v for k, v in table.items() if k not in structure_file.TABLES}
+        command.set_defaults(**defaults, **read_options(args.config, options, table))
         args = parser.parse_args(argv)
     missing = [name for name in getattr(command, "needs", ()) if getattr(args, name) is None]
     if missing:

@@ -68,14 +68,14 @@ def read_config(path, overrides, defaults, choices):
     return config, where
 
 
-def read_options(path, options):
-    """The TOML file at ``path`` as values of a command's options: ``options`` is
-    {key: (type, choices)}, key the long option with ``_`` for ``-``, type ``bool`` for a flag,
-    choices ``None`` or the allowed values. **Returns** {key: value} of the keys in the file
-    (an int where a float is expected becomes a float). **Raises** ``PdjaxInputError``: one
-    line naming the file and the key."""
+def read_options(path, options, table=None):
+    """The TOML file at ``path`` (or its parsed ``table``) as values of a command's options:
+    ``options`` is {key: (type, choices)}, key the long option with ``_`` for ``-``, type
+    ``bool`` for a flag, choices ``None`` or the allowed values. **Returns** {key: value} of
+    the keys in the file (an int where a float is expected becomes a float). **Raises**
+    ``PdjaxInputError``: one line naming the file and the key."""
     where = f"config {path}"
-    table = io.read_toml(path)
+    table = io.read_toml(path) if table is None else table
     values = {}
     for key, value in table.items():
         if key not in options:

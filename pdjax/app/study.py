@@ -559,7 +559,13 @@ def load_config(path=None, overrides=None):
     ``DEFAULTS`` updated by the TOML file at ``path`` and ``overrides``, every value checked.
     **Returns** ``(study, config)``. **Raises** ``ValueError``: one line naming the file, the
     key, the value, the allowed range and the unit."""
-    study = STUDIES.get(structure_of(path, overrides), STUDIES["beam"])
+    structure = structure_of(path, overrides)
+    if not isinstance(structure, str):
+        from pdjax._validate import PdjaxInputError
+
+        raise PdjaxInputError(f"config {path}: key 'structure' must be 'beam' or 'plate' (the paper's specimens): a "
+                              "design study does not take a [structure] table of your own structure")
+    study = STUDIES.get(structure, STUDIES["beam"])
     defaults = {"structure": (study.name, str, None, None, ""), **study.DEFAULTS}
     config, where = read_config(path, overrides, defaults, {**CHOICES, "structure": tuple(STUDIES)})
     study.check(config, where)

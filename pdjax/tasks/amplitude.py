@@ -28,7 +28,11 @@ from pdjax.tasks.closure_fit import SETTINGS, TEST_LEVEL_N, specimen_kwargs
 DEFAULT_LEVELS = tuple(float(x) for x in np.geomspace(0.1, 30.0, 8))
 
 
-def _system(structure, bed, closure):
+def _system(structure, bed, closure, specimen=None):
+    if specimen is not None:  # a structure file's (pdjax.tasks.structure_file)
+        protocol = specimen.protocol
+        return specimen.system(bed, protocol.model_modes, **specimen_kwargs("user", protocol.model_modes,
+                                                                            closure)), protocol
     protocol = paper.PROTOCOLS[structure]
     num_modes = SETTINGS["num_modes"] if structure == "beam" else protocol.model_modes
     return paper.specimen_system(structure, bed, num_modes, **specimen_kwargs(structure, num_modes, closure)), protocol
@@ -47,12 +51,14 @@ def _level(sys, bands, point, force):
 
 
 def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS,
-           closure: GranularClosure | None = None, material="tungsten_carbide", progress=None):
+           closure: GranularClosure | None = None, material="tungsten_carbide", progress=None, specimen=None):
     """ζ and resonance frequency of each reported mode at each level (N RMS), and the bed's
     mass-averaged Γ_rms and χ. **Returns** the ``pdjax amplitude`` JSON object: a mode whose peak
     merges into the bed's own resonance at a level (no resonance of its own in its band, see
-    ``frf.half_power_fit``) has ``null`` frequency and ζ there, as in ``pdjax damping``."""
-    if structure not in paper.PROTOCOLS:
+    ``frf.half_power_fit``) has ``null`` frequency and ζ there, as in ``pdjax damping``. With
+    ``specimen`` (a structure file's ``pdjax.tasks.structure_file.Specimen``) that structure instead
+    of the paper's ``structure``."""
+    if specimen is None and structure not in paper.PROTOCOLS:
         raise PdjaxInputError(f"structure = {structure!r} is not one of {', '.join(map(repr, paper.SPECIMENS))}")
     if material not in PARTICLE_MATERIALS:
         raise PdjaxInputError(f"material = {material!r} is not one of {', '.join(sorted(PARTICLE_MATERIALS))}")
@@ -61,7 +67,7 @@ def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS
         raise PdjaxInputError(f"levels = {levels} needs at least 2 force levels")
     closure = load_granular() if closure is None else closure
     bed = ParticleBed(PARTICLE_MATERIALS[material], diameter_mm * 1e-3, packing)
-    sys, protocol = _system(structure, bed, closure)
+    sys, protocol = _system(structure, bed, closure, specimen)
     bands = search_bands(sys, protocol.reported_modes, protocol.band_rule)
     rows = []
     for i, force in enumerate(levels):
@@ -71,7 +77,9 @@ def curves(structure="beam", diameter_mm=0.5, packing=1.0, levels=DEFAULT_LEVELS
             progress(i + 1, len(levels), force)
     f = np.array([r[0] for r in rows])
     z = np.array([r[1] for r in rows])
-    return {"structure": structure, "diameter_mm": float(diameter_mm), "packing": float(packing), "material": material,
+    where = {"structure": structure} if specimen is None else {"structure": specimen.kind,
+                                                                "structure_file": specimen.path}
+    return {**where, "diameter_mm": float(diameter_mm), "packing": float(packing), "material": material,
             "force_rms_n": levels,
             "gamma_rms": [float(r[2]) for r in rows], "lifted_fraction": [float(r[3]) for r in rows],
             "modes": [{"mode": k + 1, "frequency_hz": _finite_or_none(f[:, k]), "zeta": _finite_or_none(z[:, k])}

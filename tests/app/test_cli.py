@@ -48,6 +48,12 @@ def test_modes_json_contract(capsys):
     (["damping", "--arrangement", "full", "--json"], "--partial-fraction and --point apply to --structure plate"),
     (["modes", "--count", "0"], "--count = 0"),
     (["simulate", "--duration", "-1", "--out", "/tmp/pdjax-never"], "--duration = -1 s"),
+    (["damping", "--out", "/dev/null"], "--out = '/dev/null' is a file, not a folder"),
+    (["calibrate", "--measured", "x.uff"], "--measured FILE.uff and --cases CASES.toml go together"),
+    (["calibrate", "--measured", "x.uff", "--cases", "c.toml", "--without", "0.5,1"],
+     "--without, --leave-one-out and --start apply to the Table-4 calibration"),
+    (["calibrate", "--measured", "/tmp/pdjax-no-such.uff", "--cases", "c.toml", "--out", "/tmp/pdjax-never"],
+     "--measured = '/tmp/pdjax-no-such.uff': no such file"),
 ])
 def test_bad_input_is_one_line_and_nonzero(capsys, argv, needle):
     code, out, err = run(capsys, *argv)
@@ -148,16 +154,40 @@ def test_solver_failure_is_one_line_naming_the_configuration(capsys, tmp_path):
     assert not (tmp_path / "x").exists() or not any((tmp_path / "x").iterdir())  # nothing half-written
 
 
-def test_damping_linear_route_json(capsys):
+def test_damping_linear_route_json(capsys, tmp_path):
     """ζ per mode with its uncertainty (the calibrated closure's, delta method): positive, below
-    ζ itself, and absent (null) for the uncalibrated physical closure, which has none."""
-    code, out, _ = run(capsys, "damping", "--route", "linear", "--diameter-mm", "0.3", "--packing", "0.5", "--json")
+    ζ itself, and absent (null) for the uncalibrated physical closure, which has none. With
+    --out, the files for a test lab: the universal file's FRF at point #1, read back and fitted
+    as a measurement (``calibrate --measured``), gives the reported ζ; the CSVs read bare."""
+    import numpy as np
+    import pandas as pd
+
+    from pdjax import paper, uff
+    from pdjax.tasks import calibration, measured
+
+    out_dir = tmp_path / "d"
+    code, out, _ = run(capsys, "damping", "--route", "linear", "--diameter-mm", "0.3", "--packing", "0.5", "--json",
+                       "--out", str(out_dir))
     assert code == 0
     data = json.loads(out)
     assert data["route"] == "linear" and [m["mode"] for m in data["modes"]] == [1, 2, 3, 4, 5]
     assert all(0.0 < m["zeta"] < 1.0 for m in data["modes"])
     assert all(m["point_weight"] == 1.0 for m in data["modes"])
     assert all(0.0 < m["zeta_std"] < m["zeta"] for m in data["modes"])
+    assert sorted(p.name for p in out_dir.iterdir()) == ["damping.csv", "frf.csv", "frf.png", "frf.uff",
+                                                         "provenance.json"]
+    table = pd.read_csv(out_dir / "damping.csv")
+    np.testing.assert_allclose(table.zeta, [m["zeta"] for m in data["modes"]], rtol=1e-9)
+    np.testing.assert_allclose(table.zeta_std, [m["zeta_std"] for m in data["modes"]], rtol=1e-9)
+    sets = uff.read_frf(str(out_dir / "frf.uff"))
+    assert [s.response_node for s in sets] == [1, 2, 3]  # one set per measurement point
+    frf = pd.read_csv(out_dir / "frf.csv")
+    np.testing.assert_allclose(frf.accelerance_im_m_s2_per_n_point3, sets[2].accelerance.imag, rtol=1e-8,
+                               atol=1e-9 * np.abs(sets[2].accelerance).max())
+    bands = calibration.beam_bands(paper.paper_beam())
+    _, zeta = measured.measured_damping(sets[0], tuple(tuple(float(x) for x in b) for b in bands))
+    np.testing.assert_allclose(zeta, table.zeta, rtol=1e-5)
+    assert json.loads((out_dir / "provenance.json").read_text())["config_hash"] == data["config_hash"]
     code, out, _ = run(capsys, "damping", "--diameter-mm", "0.3", "--packing", "0.5", "--uncalibrated", "--json")
     assert code == 0 and all(m["zeta_std"] is None for m in json.loads(out)["modes"])
 

@@ -1,0 +1,121 @@
+"""Your own structure from a TOML file (``--config``): geometry, material, boundary, holes, beds."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from pdjax.app.cli import main
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import PSI_SETTLED
+
+BRACKET = """
+[structure]
+kind = "beam"
+length_mm = 400.0
+width_mm = 40.0
+height_mm = 20.0
+boundary = "clamped-free"
+structural_damping = 0.001
+[structure.material]
+density_kg_m3 = 7850.0
+youngs_modulus_pa = 2.0e11
+poisson_ratio = 0.3
+[[holes]]
+diameter_mm = 6.0
+offset_mm = 0.0
+lateral_mm = -10.0
+[[holes]]
+diameter_mm = 6.0
+lateral_mm = 10.0
+fill_start_mm = 100.0
+fill_end_mm = 400.0
+[bed]
+material = "tungsten_carbide"
+diameter_mm = 0.5
+packing = 0.9
+"""
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _file(tmp_path, text, name="part.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+def test_a_cantilever_without_holes_has_the_classical_frequencies(capsys, tmp_path):
+    text = BRACKET.split("[[holes]]")[0]
+    code, out, _ = run(capsys, "modes", "--config", _file(tmp_path, text), "--count", "3", "--json")
+    assert code == 0
+    f = json.loads(out)["frequencies_hz"]
+    ei, mu = 2.0e11 * 0.04 * 0.02**3 / 12, 7850.0 * 0.04 * 0.02
+    analytic = [bl**2 / (2 * math.pi * 0.4**2) * math.sqrt(ei / mu) for bl in (1.87510407, 4.69409113, 7.85475744)]
+    np.testing.assert_allclose(f, analytic, rtol=1e-7)
+
+
+@pytest.mark.slow
+def test_a_user_beam_with_holes_and_a_bed_damps_above_its_host(capsys, tmp_path):
+    """``damping --config``: the particle mass from the holes' filled volumes (ψ ρ Θ V), every
+    ζ finite and above the host's 0.001, the file's tables in the provenance."""
+    code, out, err = run(capsys, "damping", "--config", _file(tmp_path, BRACKET), "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    volume = math.pi * 0.003**2 * (0.4 + 0.3)
+    assert data["particle_mass_kg"] == pytest.approx(PSI_SETTLED * float(TUNGSTEN_CARBIDE.density) * 0.9 * volume,
+                                                     rel=1e-6)
+    zeta = [m["zeta"] for m in data["modes"]]
+    assert all(z is not None and 0.001 < z < 0.5 for z in zeta), zeta
+    assert data["structure_file"].endswith("part.toml") and data["config"]["structure_file"]["structure"][
+        "boundary"] == "clamped-free"
+    code, out, _ = run(capsys, "damping", "--config", _file(tmp_path, BRACKET), "--packing", "0.5", "--json")
+    assert code == 0 and json.loads(out)["particle_mass_kg"] == pytest.approx(data["particle_mass_kg"] * 0.5 / 0.9)
+
+
+def test_a_clamped_plate_from_a_file_has_leissas_frequencies(capsys, tmp_path):
+    text = """
+[structure]
+kind = "plate"
+length_mm = 300.0
+width_mm = 300.0
+thickness_mm = 10.0
+boundary = "clamped"
+material = "steel"
+"""
+    code, out, _ = run(capsys, "modes", "--config", _file(tmp_path, text), "--count", "3", "--json")
+    assert code == 0
+    d = 2.0e11 * 0.01**3 / (12 * (1 - 0.3**2))
+    lam = 2 * math.pi * np.array(json.loads(out)["frequencies_hz"]) * 0.3**2 * math.sqrt(7800.0 * 0.01 / d)
+    np.testing.assert_allclose(lam, [35.992, 73.413, 73.413], rtol=5e-3)
+
+
+@pytest.mark.parametrize("change, needle", [
+    (("offset_mm = 0.0", "offset_mm = 8.0"), "holes[1].offset_mm = 8 mm is outside the allowed range [-6.5, 6.5] mm"),
+    (("lateral_mm = 10.0", "lateral_mm = -8.0"), "holes[1] and holes[2] overlap: their wall is -4 mm, at least 0.5 mm"),
+    (("fill_end_mm = 400.0", "fill_end_mm = 450.0"), "holes[2].fill_end_mm = 450 mm is outside the allowed range "
+                                                     "[0, 400] mm"),
+    (('boundary = "clamped-free"', 'boundary = "cantilever"'), "structure.boundary = 'cantilever' is not one of "
+                                                               "'free-free', 'clamped-free'"),
+    (("height_mm = 20.0", "height_mm = -2"), "structure.height_mm = -2 mm is outside the allowed range"),
+    (("poisson_ratio = 0.3", "poisson_ratio = 0.7"), "structure.material.poisson_ratio = 0.7 is outside the allowed"),
+    (("packing = 0.9", "packing = 1.2"), "bed.packing = 1.2 is outside the allowed range (0, 1]"),
+    (("diameter_mm = 6.0\noffset_mm", "diameter_mm = 6.0\ndepth_mm = 1\noffset_mm"), "unknown key holes[1].depth_mm"),
+])
+def test_bad_structure_files_are_one_line_naming_the_key(capsys, tmp_path, change, needle):
+    text = BRACKET.replace(*change, 1)
+    assert text != BRACKET
+    code, out, err = run(capsys, "damping", "--config", _file(tmp_path, text), "--json")
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "part.toml" in lines[0], err
+
+
+def test_a_design_study_does_not_take_a_structure_file(capsys, tmp_path):
+    code, _, err = run(capsys, "optimise", "--config", _file(tmp_path, BRACKET), "--out", str(tmp_path / "s"))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "does not take a [structure] table" in err
