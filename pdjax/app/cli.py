@@ -963,9 +963,11 @@ def build_parser():
     p.set_defaults(func=_sweep)
 
     p = _command(sub, commands, "modes", "natural frequencies of the drilled structure with empty holes",
-                 "Natural frequencies of the paper's drilled beam or plate with empty holes.")
+                 "Natural frequencies of the paper's drilled beam or plate, or of your own structure "
+                 "(--config FILE.toml), with empty holes.")
     p.add_argument("--config", metavar="FILE.toml",
-                   help="TOML file: your own structure ([structure], [[holes]]; pdjax.tasks.structure_file) or option values")
+                   help="TOML file: your own structure ([structure], [[holes]]: pdjax.tasks.structure_file) or "
+                        "option values")
     p.add_argument("--structure", default="beam", help="beam (the paper's test beam) or plate (its test plate)")
     p.add_argument("--count", type=int, default=5, help="number of elastic modes (default 5)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

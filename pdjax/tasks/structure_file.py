@@ -57,7 +57,8 @@ MIN_WALL_MM = MIN_WALL * 1e3
 PLATE_BASIS = 12
 #: How damping is read off a user's structure: beam modes 1–5 of a 6-mode model, plate modes
 #: 1–8 of 12, search bands as for the paper's specimens, measurement point #1 shown.
-PROTOCOLS = {"beam": Protocol(5, 6, 40, "modes", 3, 1), "plate": Protocol(8, 12, PLATE_BASIS**2 - 4, "resonances", 4, 1)}
+PROTOCOLS = {"beam": Protocol(5, 6, 40, "modes", 3, 1),
+             "plate": Protocol(8, 12, PLATE_BASIS**2 - 4, "resonances", 4, 1)}
 
 
 class Specimen(eqx.Module):

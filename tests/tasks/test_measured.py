@@ -7,8 +7,8 @@ import sys
 
 import numpy as np
 import pandas as pd
-import pyuff
 import pytest
+import pyuff
 
 from pdjax import uff
 from pdjax._validate import PdjaxInputError
