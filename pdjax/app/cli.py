@@ -791,10 +791,12 @@ def build_parser():
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=_reproduce)
 
-    p = _command(sub, commands, "calibrate", "refit the bed closure to the visible Table-4 values",
+    p = _command(sub, commands, "calibrate", "refit the bed closure to Table 4 or to your own measured FRFs",
                  "Fit the closure (contact modulus, restitution, pressure scale) by L-BFGS to the visible "
                  "Table-4 damping ratios through the linearised model, with its Laplace uncertainty, and write "
-                 "the record (docs/MODEL.md §13). Takes minutes; run with EQX_ON_ERROR=nan, as "
+                 "the record (docs/MODEL.md §13); with --measured FILE.uff --cases CASES.toml, to the half-power "
+                 "damping of your own measured FRFs instead, writing calibration.json, measured.csv and "
+                 "provenance.json to --out. Takes minutes; run with EQX_ON_ERROR=nan, as "
                  "optimise/calibrate.py and `pdjax reproduce --recalibrate` do.")
     p.add_argument("--leave-one-out", action="store_true",
                    help="also refit without each configuration and predict it (each refit in a fresh process)")
