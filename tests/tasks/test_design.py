@@ -65,7 +65,7 @@ def value_and_grad(step, d):
     its zero state is (1 − β1)·g = 0.1·g (zero if the gradient was not finite)."""
     optimiser, run_step, _ = step
     _, state, value = run_step(d, optimiser.init(d), WC)
-    return float(value), ravel_pytree(state[0].mu)[0] / 0.1
+    return float(value), ravel_pytree(state.inner_state[0].mu)[0] / 0.1
 
 
 def edge_designs(kind, n):

@@ -9,7 +9,6 @@ import json
 import math
 import os
 import time
-import zipfile
 
 import equinox as eqx
 import jax
@@ -22,13 +21,18 @@ from pdjax._validate import PdjaxInputError
 from pdjax.tasks.design.objectives import loss_from
 from pdjax.tasks.design.space import AbstractDesignSpace, as_material
 
+#: ``optax.apply_if_finite``'s patience: an update whose gradient is not finite is never applied.
+_NEVER = 2**31 - 1
+
 
 def make_optimiser(method, learning_rate):
-    """optax Adam at ``learning_rate`` ("adam") or optax L-BFGS with its line search ("lbfgs")."""
+    """optax Adam at ``learning_rate`` ("adam") or optax L-BFGS with its line search ("lbfgs"),
+    inside ``optax.apply_if_finite``: an update whose gradient holds inf or NaN is skipped
+    (the parameters and the inner state stay as they were), however many come in a row."""
     if method == "adam":
-        return optax.adam(learning_rate)
+        return optax.apply_if_finite(optax.adam(learning_rate), _NEVER)
     if method == "lbfgs":
-        return optax.lbfgs()
+        return optax.apply_if_finite(optax.lbfgs(), _NEVER)
     raise PdjaxInputError(f"method = {method!r} is not one of 'adam', 'lbfgs'")
 
 
@@ -38,7 +42,8 @@ _STEPS = {}
 def make_step(space: AbstractDesignSpace, loss_fn, method, learning_rate, key=None):
     """**Returns** ``(optimiser, step, final_loss)``: a jitted ``step(design, state, material)
     -> (design, state, loss)`` (a step whose loss or gradient is not finite leaves the design
-    unchanged; its loss is reported as NaN) and a jitted ``final_loss(design, material)``.
+    and the optimiser's inner state unchanged, ``optax.apply_if_finite``; its loss is reported
+    as NaN) and a jitted ``final_loss(design, material)``.
     With a hashable ``key`` the compiled functions are reused by later calls with the same
     key, space, method and learning rate."""
     if key is not None and (key, space, method, learning_rate) in _STEPS:
@@ -53,16 +58,13 @@ def make_step(space: AbstractDesignSpace, loss_fn, method, learning_rate, key=No
         def f(d):
             return loss(d, material)
 
-        if method == "lbfgs":
+        if method == "lbfgs":  # the value and gradient its line search found at ``design``
             value, grad = optax.value_and_grad_from_state(f)(design, state=state)
-            updates, new_state = optimiser.update(grad, state, design, value=value, grad=grad, value_fn=f)
         else:
             value, grad = jax.value_and_grad(f)(design)
-            updates, new_state = optimiser.update(grad, state, design)
-        ok = jnp.isfinite(value) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grad)]))
-        new_design = jax.tree.map(lambda a, b: jnp.where(ok, a, b), optax.apply_updates(design, updates), design)
-        new_state = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new_state, state)
-        return new_design, new_state, jnp.where(ok, value, jnp.nan)
+        grad = jax.tree.map(lambda g: jnp.where(jnp.isfinite(value), g, jnp.nan), grad)  # a non-finite loss skips too
+        updates, new_state = optimiser.update(grad, state, design, value=value, grad=grad, value_fn=f)
+        return optax.apply_updates(design, updates), new_state, jnp.where(new_state.last_finite, value, jnp.nan)
 
     final_loss = eqx.filter_jit(loss)
     if key is not None:
@@ -70,47 +72,59 @@ def make_step(space: AbstractDesignSpace, loss_fn, method, learning_rate, key=No
     return optimiser, step, final_loss
 
 
+#: The first line of a checkpoint names its format; an earlier pdjax wrote npz files (zip: "PK").
+CHECKPOINT_FORMAT = "pdjax-checkpoint-2"
+
+
 def save_checkpoint(path, meta, trees):
-    """Atomically write ``meta`` (JSON-able) and the leaves of ``trees`` {name: pytree} to an npz."""
-    arrays = {"meta": np.asarray(json.dumps(meta))}
-    for name, tree in trees.items():
-        for k, leaf in enumerate(jax.tree.leaves(tree)):
-            arrays[f"{name}/{k}"] = np.asarray(leaf)
+    """Atomically write ``meta`` (JSON-able) and ``trees`` {name: pytree}: one JSON line (the
+    format, ``meta`` and the trees' names), then the trees' leaves
+    (``equinox.tree_serialise_leaves``)."""
+    header = {"format": CHECKPOINT_FORMAT, "meta": meta, "trees": sorted(trees)}
     with io.atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
+            f.write(json.dumps(header).encode() + b"\n")
+            eqx.tree_serialise_leaves(f, trees)
 
 
 def load_checkpoint(path, templates):
-    """Inverse of ``save_checkpoint``: ``(meta, {name: pytree})`` rebuilt on ``templates``, each
-    leaf checked against its template's shape and for NaN. **Raises**
-    ``PdjaxInputError`` ("checkpoint PATH is corrupt (...): remove it or drop --resume") for a
-    truncated, empty, foreign or damaged file."""
+    """Inverse of ``save_checkpoint``: ``(meta, {name: pytree})`` rebuilt on ``templates``
+    (``equinox.tree_deserialise_leaves``: each leaf's shape and dtype checked against its
+    template's), each leaf checked for NaN. **Raises** ``PdjaxInputError`` ("checkpoint PATH
+    is corrupt (...): remove it or drop --resume") for a truncated, empty, foreign or damaged
+    file, and says so for an earlier pdjax's npz checkpoint, which cannot be resumed."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
+        with open(path, "rb") as f:
+            first = f.readline()
+            if first.startswith(b"PK"):  # a zip file: an earlier pdjax's npz checkpoint
+                raise PdjaxInputError(f"checkpoint {path} is an earlier pdjax's npz checkpoint, which this version "
+                                      "cannot resume: remove it or drop --resume")
+            header = json.loads(first)
+            if not isinstance(header, dict) or header.get("format") != CHECKPOINT_FORMAT:
+                raise ValueError("not a pdjax checkpoint")
+            meta, names = header["meta"], header["trees"]
             if not isinstance(meta, dict) or not {"config_hash", "done", "current"} <= set(meta):
                 raise ValueError("its record lacks config_hash, done or current")
-            trees = {}
-            for name, template in templates.items():
-                leaves = jax.tree.leaves(template)
-                if f"{name}/0" not in data and leaves:
-                    continue
-                stored = [np.asarray(data[f"{name}/{k}"]) for k in range(len(leaves))]
-                for k, (a, t) in enumerate(zip(stored, leaves)):
-                    if a.shape != np.shape(t):
-                        raise ValueError(f"{name}/{k} has shape {a.shape}, expected {np.shape(t)}")
-                    if a.dtype.kind in "fc" and np.any(np.isnan(a)):  # (L-BFGS keeps inf in its state)
-                        raise ValueError(f"{name}/{k} holds NaN")
-                trees[name] = jax.tree.unflatten(jax.tree.structure(template), [jnp.asarray(a) for a in stored])
-            if not isinstance(meta["done"], list) or any(f"done{i}" not in trees for i in range(len(meta["done"]))):
-                raise ValueError("a finished run's design is missing")
-            current = meta["current"]
-            if current is not None and not ({"design", "state"} <= set(trees) and isinstance(current, dict)
-                                            and isinstance(current.get("index"), int)
-                                            and isinstance(current.get("history"), list)):
-                raise ValueError("the run in progress is incomplete")
-    except (OSError, EOFError, KeyError, ValueError, TypeError, zipfile.BadZipFile) as exc:
+            if not isinstance(names, list) or not set(names) <= set(templates):
+                raise ValueError(f"it holds trees {names}, not a subset of {sorted(templates)}")
+            trees = eqx.tree_deserialise_leaves(f, {name: templates[name] for name in names})
+            if f.read(1):
+                raise ValueError("data follows its last leaf")
+        for name, tree in trees.items():
+            for leaf in jax.tree.leaves(tree):
+                a = np.asarray(leaf)
+                if a.dtype.kind in "fc" and np.any(np.isnan(a)):  # (L-BFGS keeps inf in its state)
+                    raise ValueError(f"{name} holds NaN")
+        if not isinstance(meta["done"], list) or any(f"done{i}" not in trees for i in range(len(meta["done"]))):
+            raise ValueError("a finished run's design is missing")
+        current = meta["current"]
+        if current is not None and not ({"design", "state"} <= set(trees) and isinstance(current, dict)
+                                        and isinstance(current.get("index"), int)
+                                        and isinstance(current.get("history"), list)):
+            raise ValueError("the run in progress is incomplete")
+    except PdjaxInputError:
+        raise
+    except (OSError, EOFError, KeyError, ValueError, TypeError, RuntimeError) as exc:
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise PdjaxInputError(f"checkpoint {path} is corrupt ({reason}): remove it or drop --resume") from None
     return meta, trees
@@ -123,7 +137,7 @@ def run(space: AbstractDesignSpace, objective, materials=("tungsten_carbide",), 
     ``materials``, from ``num_starts`` starts each (``space.starts``), ``steps`` iterations
     of ``method`` ("adam" or "lbfgs").
 
-    With ``checkpoint`` (a ``.npz`` path) the whole study state is written atomically every
+    With ``checkpoint`` (a file path) the whole study state is written atomically every
     ``checkpoint_every`` steps and at the end of each run; ``resume=True`` continues from it
     (its ``config`` hash must match) and reaches the same result as an uninterrupted run.
     ``stop_after`` (total steps, for tests) stops early as an interruption would.
@@ -195,4 +209,4 @@ def run(space: AbstractDesignSpace, objective, materials=("tungsten_carbide",), 
     return {"runs": done, "best": best}
 
 
-__all__ = ["load_checkpoint", "make_optimiser", "make_step", "run", "save_checkpoint"]
+__all__ = ["CHECKPOINT_FORMAT", "load_checkpoint", "make_optimiser", "make_step", "run", "save_checkpoint"]
