@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 import scipy.signal
 
-import pdjax  # noqa: F401  (float64)
 from pdjax._validate import PdjaxInputError
 from pdjax.model.frf import welch_h1
 
