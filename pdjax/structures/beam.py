@@ -10,6 +10,7 @@ import functools
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -26,6 +27,17 @@ BOUNDARIES = {"free-free": ("free", "free"), "clamped-free": ("clamped", "free")
               "pinned-pinned": ("pinned", "pinned"), "clamped-clamped": ("clamped", "clamped")}
 #: Which derivatives of the deflection vanish at each kind of end.
 _END_CONDITIONS = {"free": (2, 3), "clamped": (0, 1), "pinned": (0, 2)}
+#: Beam theories: Euler–Bernoulli (plane sections stay normal to the axis) or Timoshenko
+#: (with shear deformation and rotary inertia, by Rayleigh–Ritz on the beam functions).
+THEORIES = ("euler-bernoulli", "timoshenko")
+#: Beam functions beyond the modes kept in a Timoshenko beam's Ritz basis.
+TIMOSHENKO_EXTRA = 12
+
+
+def shear_coefficient(poisson_ratio):
+    """Timoshenko shear coefficient κ of a rectangular section, 10(1 + ν)/(12 + 11ν) (Cowper,
+    J. Appl. Mech. 33, 1966)."""
+    return 10.0 * (1.0 + poisson_ratio) / (12.0 + 11.0 * poisson_ratio)
 
 
 def _derivatives(xi, big):
@@ -147,7 +159,10 @@ class Beam(AbstractStructure):
     (1 = nominal; see ``calibrated_modulus_scale``); ``damping`` the structural damping
     ratio of the elastic modes (one value, or one per mode from the first, the last holding
     for higher modes; default ``DEFAULT_STRUCTURAL_DAMPING``); ``boundary`` one of
-    ``BOUNDARIES`` (default "free-free": two rigid-body modes; the others have none).
+    ``BOUNDARIES`` (default "free-free": two rigid-body modes; the others have none);
+    ``theory`` one of ``THEORIES`` (default "euler-bernoulli"; "timoshenko" adds shear
+    deformation, κGA with the drilled area and ``shear_coefficient``, and rotary inertia ρI:
+    a few per cent at the higher modes of a stocky beam, docs/MODEL.md §6).
     """
 
     length: Float[Array, ""]
@@ -156,11 +171,15 @@ class Beam(AbstractStructure):
     modulus_scale: Float[Array, ""]
     damping: Float[Array, " m"]
     boundary: str = eqx.field(static=True)
+    theory: str = eqx.field(static=True)
 
     def __init__(self, length, section, material=STEEL, modulus_scale=1.0, damping=DEFAULT_STRUCTURAL_DAMPING,
-                 boundary="free-free"):
+                 boundary="free-free", theory="euler-bernoulli"):
         if boundary not in BOUNDARIES:
             raise PdjaxInputError(f"boundary = {boundary!r} is not one of {', '.join(map(repr, BOUNDARIES))}")
+        if theory not in THEORIES:
+            raise PdjaxInputError(f"theory = {theory!r} is not one of {', '.join(map(repr, THEORIES))}")
+        self.theory = theory
         self.length = check_range(length, "beam length", 0.0, lo_open=True, unit="m")
         self.section = section
         self.material = material
@@ -198,12 +217,69 @@ class Beam(AbstractStructure):
         return (True,) * len(self.section.holes)
 
     def modes(self, count):
+        if self.theory == "timoshenko":
+            return self._timoshenko_modes(count)
         omega = 2.0 * math.pi * self.bending_frequencies(count + 1)
         return Modes(jnp.concatenate([jnp.zeros(self.rigid_modes), omega[:count]]), None, omega[count])
 
+    def _ritz_basis(self, x, count):
+        """The Timoshenko Ritz functions at ``x``: deflection W (the rigid motions and
+        ``count`` + ``TIMOSHENKO_EXTRA`` beam functions) and rotation Ψ (the functions' slopes,
+        which satisfy a clamped end's ψ = 0), with their derivatives: (W, W', Ψ, Ψ')."""
+        length, r = self.length, self.rigid_modes
+        phi, dphi, ddphi = bending_shapes(x, length, count + TIMOSHENKO_EXTRA, BOUNDARIES[self.boundary])
+        if not r:
+            return phi, dphi, dphi, ddphi
+        one, zero = jnp.ones_like(x), jnp.zeros_like(x)
+        w = jnp.concatenate([jnp.stack([one, x - 0.5 * length]), phi])
+        dw = jnp.concatenate([jnp.stack([zero, one]), dphi])
+        return w, dw, dw[1:], jnp.concatenate([zero[None], ddphi])  # the translation turns nothing
+
+    def _timoshenko_modes(self, count):
+        """Rayleigh–Ritz modes of the Timoshenko beam: U = ½∫[EI ψ′² + κGA (w′ − ψ)²] dx,
+        T = ½ω²∫[ρA w² + ρI ψ²] dx, on ``_ritz_basis``; the rigid modes (free–free: w = 1 and
+        w = x − L/2 with ψ = 1) M-orthonormalised exactly. ``Modes.shapes`` holds the
+        coefficients of (W, Ψ), (functions, modes)."""
+        n, r = count + TIMOSHENKO_EXTRA, self.rigid_modes
+        xi, wi = np.polynomial.legendre.leggauss(4 * n + 40)
+        x = 0.5 * self.length * (jnp.asarray(xi) + 1.0)
+        weight = 0.5 * self.length * jnp.asarray(wi)
+        w, dw, psi, dpsi = self._ritz_basis(x, count)
+        mat, sec = self.material, self.section
+        e = self.modulus_scale * mat.youngs_modulus
+        shear = shear_coefficient(mat.poisson_ratio) * e / (2.0 * (1.0 + mat.poisson_ratio)) * sec.area
+        ei, rho_a, rho_i = e * sec.second_moment, mat.density * sec.area, mat.density * sec.second_moment
+
+        def gram(f, g):
+            return (f * weight) @ g.T
+
+        k_ww, k_wp, k_pp = shear * gram(dw, dw), -shear * gram(dw, psi), shear * gram(psi, psi) + ei * gram(dpsi, dpsi)
+        stiffness = jnp.block([[k_ww, k_wp], [k_wp.T, k_pp]])
+        mass = jnp.block([[rho_a * gram(w, w), jnp.zeros((w.shape[0], psi.shape[0]))],
+                          [jnp.zeros((psi.shape[0], w.shape[0])), rho_i * gram(psi, psi)]])
+        lower = jnp.linalg.cholesky(0.5 * (mass + mass.T))
+        a = jax.scipy.linalg.solve_triangular(lower, jax.scipy.linalg.solve_triangular(lower, stiffness, lower=True).T,
+                                              lower=True)
+        eigenvalues, u = jnp.linalg.eigh(0.5 * (a + a.T))
+        vectors = jax.scipy.linalg.solve_triangular(lower.T, u, lower=False)
+        omega = jnp.sqrt(jnp.maximum(eigenvalues[r:r + count + 1], 0.0))
+        if r:
+            rigid = jnp.zeros((stiffness.shape[0], 2)).at[0, 0].set(1.0).at[1, 1].set(1.0).at[w.shape[0], 1].set(1.0)
+            rigid = rigid @ jnp.linalg.inv(jnp.linalg.cholesky(rigid.T @ mass @ rigid)).T
+            vectors = jnp.concatenate([rigid, vectors[:, r:]], axis=1)
+        shapes = vectors[:, :r + count]
+        return Modes(jnp.concatenate([jnp.zeros(r), omega[:count]]), shapes, omega[count])
+
     def _shapes(self, modes, x):
-        """Mass-normalised rigid and bending shapes and slopes at ``x`` (m)."""
+        """Mass-normalised rigid and bending shapes and slopes at ``x`` (m); for a Timoshenko
+        beam the slope is the section's rotation ψ, which carries the axial strain of a hole
+        off the neutral axis."""
         x = jnp.asarray(x, jnp.float64)
+        if self.theory == "timoshenko":
+            w, _, psi, _ = self._ritz_basis(x.ravel(), modes.count - self.rigid_modes)
+            nw = w.shape[0]
+            shape = (modes.count,) + x.shape
+            return ((modes.shapes[:nw].T @ w).reshape(shape), (modes.shapes[nw:].T @ psi).reshape(shape))
         length = self.length
         r = self.rigid_modes
         phi, dphi, _ = bending_shapes(x, length, modes.count - r, BOUNDARIES[self.boundary])

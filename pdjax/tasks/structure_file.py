@@ -11,6 +11,7 @@
                                   # plate: free (default), clamped or simply-supported for every edge,
                                   # or a list of four for the edges x = 0, x = length, y = 0, y = width
     structural_damping = 0.001    # optional: the host's modal damping ratio (default 0.001)
+    theory = "timoshenko"         # beam: "timoshenko" (default: shear and rotary inertia) or "euler-bernoulli"
     [structure.material]          # or: material = "steel" | "aluminium" | "stainless_steel"
     density_kg_m3 = 7850.0
     youngs_modulus_pa = 2.0e11
@@ -44,7 +45,7 @@ from pdjax.bed.packing import Hole, ParticleBed
 from pdjax.model.system import modal_system
 from pdjax.paper.specimens import Protocol
 from pdjax.structures.base import DEFAULT_STRUCTURAL_DAMPING, AbstractStructure
-from pdjax.structures.beam import BOUNDARIES, Beam, Section
+from pdjax.structures.beam import BOUNDARIES, THEORIES, Beam, Section
 from pdjax.structures.plate import EDGES, MIN_WALL, Plate
 
 #: Named structure materials (``material = "steel"``).
@@ -220,8 +221,8 @@ def from_table(table, path="structure file"):
     s = table["structure"]
     kind = _choice(path, s.get("kind") if isinstance(s, dict) else s, "structure.kind", ("beam", "plate"))
     depth_key = "height_mm" if kind == "beam" else "thickness_mm"
-    _keys(path, s, ("kind", "length_mm", "width_mm", depth_key, "boundary", "structural_damping", "material"),
-          "structure")
+    _keys(path, s, ("kind", "length_mm", "width_mm", depth_key, "boundary", "structural_damping", "material")
+          + (("theory",) if kind == "beam" else ()), "structure")
     length = _number(path, s, "length_mm", 1.0, 1e5, "mm", prefix="structure.")
     width = _number(path, s, "width_mm", 1.0, 1e5, "mm", prefix="structure.")
     depth = _number(path, s, depth_key, 0.1, 1e4, "mm", prefix="structure.")
@@ -231,8 +232,9 @@ def from_table(table, path="structure file"):
     holes = _holes(path, table, kind, length, width, depth)
     if kind == "beam":
         boundary = _choice(path, s.get("boundary", "free-free"), "structure.boundary", BOUNDARIES)
+        theory = _choice(path, s.get("theory", "timoshenko"), "structure.theory", THEORIES)
         structure = Beam(length * 1e-3, Section(width * 1e-3, depth * 1e-3, [h for h, _, _ in holes]), material,
-                         damping=damping, boundary=boundary)
+                         damping=damping, boundary=boundary, theory=theory)
         beds = tuple(b for _, _, b in holes)
     else:
         edges = s.get("boundary", "free")

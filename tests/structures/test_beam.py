@@ -77,3 +77,56 @@ def test_default_test_points_avoid_the_nodes(boundary):
     phi = np.abs(np.asarray(bending_shapes(points, LENGTH, 5, BOUNDARIES[boundary])[0]))
     assert phi.min() > 0.1 * 2.0
     assert len(set(np.round(np.asarray(points), 6))) == 4
+
+
+def _timoshenko_pinned(n, length, b, h, material=STEEL):
+    """The n-th bending frequency of a simply supported Timoshenko beam, Hz: the lower root in
+    ω² of (κGA k² − ρAω²)(EI k² + κGA − ρIω²) = (κGA k)², k = nπ/L (w ∝ sin kx, ψ ∝ cos kx)."""
+    from scipy.optimize import brentq
+
+    from pdjax.structures.beam import shear_coefficient
+
+    e, nu, rho = float(material.youngs_modulus), float(material.poisson_ratio), float(material.density)
+    a, i = b * h, b * h**3 / 12
+    kga = shear_coefficient(nu) * e / (2 * (1 + nu)) * a
+    k = n * math.pi / length
+
+    def det(w):
+        return (kga * k**2 - rho * a * w**2) * (e * i * k**2 + kga - rho * i * w**2) - (kga * k) ** 2
+
+    return brentq(det, 1e-3, k**2 * math.sqrt(e * i / (rho * a)) * 1.0001) / (2 * math.pi)
+
+
+def test_timoshenko_beam_is_the_exact_simply_supported_solution():
+    """A stocky beam (L/h = 8): the Ritz modes on the beam functions equal the closed-form
+    Timoshenko frequencies, 2.5–32 % below Euler–Bernoulli's, more so the higher the mode."""
+    beam = Beam(0.16, Section(0.04, 0.02), STEEL, boundary="pinned-pinned", theory="timoshenko")
+    f = np.asarray(beam.modes(5).omega) / (2 * math.pi)
+    exact = [_timoshenko_pinned(n, 0.16, 0.04, 0.02) for n in range(1, 6)]
+    np.testing.assert_allclose(f, exact, rtol=1e-8)
+    euler = np.asarray(Beam(0.16, Section(0.04, 0.02), STEEL, boundary="pinned-pinned").modes(5).omega) / (2 * math.pi)
+    assert np.all(f < 0.98 * euler) and np.all(np.diff(f / euler) < 0)
+
+
+@pytest.mark.parametrize("boundary", BOUNDARIES)
+def test_timoshenko_tends_to_euler_bernoulli_for_a_slender_beam(boundary):
+    """L/h = 500: shear and rotary inertia change the first five modes by < 0.1 %; the shapes are
+    mass-normalised (∫ρA w² → 1) and the rigid modes exact."""
+    section = Section(0.04, 0.002)
+    thin = Beam(1.0, section, STEEL, boundary=boundary, theory="timoshenko")
+    euler = Beam(1.0, section, STEEL, boundary=boundary)
+    f_t, f_e = (np.asarray(b.modes(5).omega) for b in (thin, euler))
+    r = thin.rigid_modes
+    np.testing.assert_array_equal(f_t[:r], 0.0)
+    np.testing.assert_allclose(f_t[r:], f_e[r:], rtol=1e-3)
+    assert np.all(f_t[r:] <= f_e[r:] * (1 + 1e-9))
+    xi, w = np.polynomial.legendre.leggauss(300)
+    x = 0.5 * (xi + 1.0)
+    shapes, _ = thin._shapes(thin.modes(5), jnp.asarray(x))
+    np.testing.assert_allclose(np.sum(np.asarray(shapes) ** 2 * 0.5 * w, axis=1) * float(thin.mass_per_length),
+                               1.0, atol=2e-3)
+
+
+def test_an_unknown_theory_is_one_line():
+    with pytest.raises(PdjaxInputError, match=r"^theory = 'reissner' is not one of 'euler-bernoulli', 'timoshenko'"):
+        Beam(0.5, Section(0.05, 0.015), theory="reissner")

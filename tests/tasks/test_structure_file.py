@@ -51,7 +51,8 @@ def _file(tmp_path, text, name="part.toml"):
 
 
 def test_a_cantilever_without_holes_has_the_classical_frequencies(capsys, tmp_path):
-    text = BRACKET.split("[[holes]]")[0]
+    text = BRACKET.split("[[holes]]")[0].replace('boundary = "clamped-free"', 'boundary = "clamped-free"\ntheory = '
+                                                                              '"euler-bernoulli"')
     code, out, _ = run(capsys, "modes", "--config", _file(tmp_path, text), "--count", "3", "--json")
     assert code == 0
     f = json.loads(out)["frequencies_hz"]
@@ -76,6 +77,21 @@ def test_a_user_beam_with_holes_and_a_bed_damps_above_its_host(capsys, tmp_path)
         "boundary"] == "clamped-free"
     code, out, _ = run(capsys, "damping", "--config", _file(tmp_path, BRACKET), "--packing", "0.5", "--json")
     assert code == 0 and json.loads(out)["particle_mass_kg"] == pytest.approx(data["particle_mass_kg"] * 0.5 / 0.9)
+
+
+def test_a_beam_from_a_file_is_a_timoshenko_beam_by_default(capsys, tmp_path):
+    """Shear and rotary inertia lower the 400 × 20 mm cantilever's modes the more the higher the
+    mode, 0.2 % at mode 1 to 8 % at mode 5 (a simply supported beam's first-order estimate
+    ½(βr)²(1 + E/κG), r² = h²/12, gives 0.15 % and 7.5 %; the exact Timoshenko solution is
+    tested in tests/structures/test_beam.py)."""
+    text = BRACKET.split("[[holes]]")[0]
+    code, out, _ = run(capsys, "modes", "--config", _file(tmp_path, text), "--count", "5", "--json")
+    timoshenko = np.array(json.loads(out)["frequencies_hz"])
+    code, out, _ = run(capsys, "modes", "--config", _file(tmp_path, text.replace(
+        'boundary = "clamped-free"', 'boundary = "clamped-free"\ntheory = "euler-bernoulli"')), "--count", "5", "--json")
+    ratio = timoshenko / np.array(json.loads(out)["frequencies_hz"])
+    assert code == 0 and np.all(np.diff(ratio) < 0)
+    assert 0.001 < 1 - ratio[0] < 0.004 and 0.06 < 1 - ratio[-1] < 0.10
 
 
 def test_a_clamped_plate_from_a_file_has_leissas_frequencies(capsys, tmp_path):
