@@ -87,8 +87,8 @@ def test_a_beam_from_a_file_is_a_timoshenko_beam_by_default(capsys, tmp_path):
     text = BRACKET.split("[[holes]]")[0]
     code, out, _ = run(capsys, "modes", "--config", _file(tmp_path, text), "--count", "5", "--json")
     timoshenko = np.array(json.loads(out)["frequencies_hz"])
-    code, out, _ = run(capsys, "modes", "--config", _file(tmp_path, text.replace(
-        'boundary = "clamped-free"', 'boundary = "clamped-free"\ntheory = "euler-bernoulli"')), "--count", "5", "--json")
+    euler = text.replace('boundary = "clamped-free"', 'boundary = "clamped-free"\ntheory = "euler-bernoulli"')
+    code, out, _ = run(capsys, "modes", "--config", _file(tmp_path, euler), "--count", "5", "--json")
     ratio = timoshenko / np.array(json.loads(out)["frequencies_hz"])
     assert code == 0 and np.all(np.diff(ratio) < 0)
     assert 0.001 < 1 - ratio[0] < 0.004 and 0.06 < 1 - ratio[-1] < 0.10
