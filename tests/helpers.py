@@ -37,7 +37,7 @@ def run_study(config_text, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["optimise", "--config", str(config), "--out", str(out), "--quiet"]) == 0
     assert "improvement factor" in capsys.readouterr().out
-    for name in ("result.json", "result.csv", "provenance.json", "convergence.png", "design.png", "checkpoint.npz"):
+    for name in ("result.json", "result.csv", "provenance.json", "convergence.png", "design.png", "checkpoint.eqx"):
         assert (out / name).stat().st_size > 0
     return out, json.loads((out / "result.json").read_text())
 

@@ -915,7 +915,7 @@ def build_parser():
                    help="study configuration (keys and defaults: optimise/beam.toml; structure = \"plate\": "
                         "optimise/plate.toml)")
     p.add_argument("--out", default="out/optimise", help="output folder (default out/optimise)")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.eqx")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_optimise, own_config=True)
 

@@ -8,7 +8,7 @@ the same route and objective, the optimiser driver (``pdjax.tasks.design.run``: 
 per material, checkpoints, ``--resume``), the time-domain check of the optimum, and the
 outputs in ``--out``: ``result.json`` and ``result.csv`` (design, objective, every constraint
 with its margin, per-mode damping, the paper's configurations), ``convergence.png``,
-``design.png``, and ``checkpoint.npz``.
+``design.png``, and ``checkpoint.eqx``.
 
 * beam: the paper's steel beam, holes placed (offset, lateral) and filled (diameter,
   material, Θ and fill extent per hole) under a particle-mass budget (a fraction of the
@@ -636,13 +636,13 @@ def run_study(out_dir, config_path=None, resume=False, overrides=None, progress=
 
 def run_starts(out_dir, space, objective, config, resume, progress, stop_after, summary):
     """``design.run`` over ``space`` under the study's ``config``, checkpointing to
-    ``out_dir``/checkpoint.npz (a stale one is removed unless ``resume``). **Returns**
+    ``out_dir``/checkpoint.eqx (a stale one is removed unless ``resume``). **Returns**
     ``(runs, result)``: each run's ``summary(physical, material_name)`` with its start and
     history, and ``design.run``'s result; ``None`` when ``stop_after`` interrupted it."""
     from pdjax.tasks import design
 
     os.makedirs(out_dir, exist_ok=True)
-    checkpoint = os.path.join(out_dir, "checkpoint.npz")
+    checkpoint = os.path.join(out_dir, "checkpoint.eqx")
     if not resume and os.path.exists(checkpoint):
         os.remove(checkpoint)
     result = design.run(space, objective, materials=tuple(config["materials"]), method=config["method"],
