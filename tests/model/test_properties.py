@@ -198,14 +198,16 @@ def test_mirrored_fill_gives_mirrored_response(run, d, x_e, x_m):
                          **kw)
     flipped = modal_system(_partly_filled_beam(0.0, 0.2, -1.0), bed, setup=TestSetup(jnp.asarray(x_e), jnp.atleast_1d(jnp.asarray(x_m))), **kw)
     # A light tap and a tight tolerance: the spheres' contacts switch identically in both runs,
-    # so the difference is round-off and integration error (a 50 N hammer gives ~1e-6 at rtol 1e-9).
+    # so the difference is round-off and integration error: the mirrored run takes its own
+    # adaptive steps at rtol 1e-9, which differ by up to ~2e-6 of the peak (a 50 N hammer gives
+    # ~1e-6); a mirroring error is of order 1.
     tap = Impulse(5.0, 2e-4)
     a_left = np.asarray(run(left, tap, rtol=1e-9).acceleration)
     a_right = np.asarray(run(right, tap, rtol=1e-9).acceleration)
     a_flipped = np.asarray(run(flipped, tap, rtol=1e-9).acceleration)
     scale = np.max(np.abs(a_left))
     assert np.all(np.isfinite(a_left)) and scale > 0.0
-    assert np.max(np.abs(a_right - a_left)) <= 1e-6 * scale, np.max(np.abs(a_right - a_left)) / scale
+    assert np.max(np.abs(a_right - a_left)) <= 5e-6 * scale, np.max(np.abs(a_right - a_left)) / scale
     assert np.max(np.abs(a_flipped - a_left)) <= 1e-12 * scale, np.max(np.abs(a_flipped - a_left)) / scale
 
 
