@@ -116,8 +116,11 @@ def plot(result, path):
         a.axvline(result["paper_level_n"], color="k", ls=":", lw=1, label=f"the paper's {result['paper_level_n']:g} N")
         a.grid(True, which="both", alpha=0.2)
     ax.set_ylabel("damping ratio ζ")
-    where = result["structure"] if "structure_file" not in result else (
-        f"{result['structure']} of {result['structure_file'].replace(chr(92), '/').rsplit('/', 1)[-1]}")
+    where = result["structure"]
+    if "structure_file" in result:
+        import os
+
+        where += f" of {os.path.basename(result['structure_file'])}"
     ax.set_title(f"{where}: {result['diameter_mm']} mm {result['material']}, Θ = {result['packing']}; "
                  f"granular closure, linear route, {force.min():g}–{force.max():g} N RMS", fontsize=10)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
