@@ -54,21 +54,27 @@ PARTIAL_FRACTION_PRINTED = 0.6
 PLATE_STRUCTURAL_DAMPING = 1e-3
 
 
-def paper_beam(modulus_scale=None, hole_offset=0.0, hole_spacing=12.5e-3):
+def paper_beam(modulus_scale=None, hole_offset=0.0, hole_spacing=12.5e-3, theory="euler-bernoulli"):
     """The paper's test beam: steel 500 × 50 × 15 mm with three 6 mm through-holes.
 
     The hole layout (Fig. 12, missing) is assumed: axes on the mid-plane (``hole_offset``
     = 0) at lateral positions −12.5, 0, +12.5 mm. Default ``modulus_scale`` is calibrated
     to the measured solid-beam frequencies (modes 1–5). Drilled mass is 2.594 kg as measured.
     Structural damping: Table 3's empty drilled beam (modes 1–5; the fifth value above).
+    ``theory="timoshenko"``: the Timoshenko beam at the nominal modulus unless
+    ``modulus_scale`` is given, within 0.11 % of the solid finite-element model of the drilled
+    beam (``validation/fe``); the paper's listed frequencies follow Euler–Bernoulli's mode
+    ratios instead, which is why the calibrated predictions keep that theory (docs/MODEL.md §6).
     """
     length, width, height = 0.5, 0.05, 0.015
     holes = tuple(Hole(6e-3, length, offset=hole_offset, lateral=k * hole_spacing) for k in (-1, 0, 1))
     section = Section(width, height, holes)
+    if modulus_scale is None and theory == "timoshenko":
+        modulus_scale = 1.0
     if modulus_scale is None:
         modulus_scale = calibrated_modulus_scale(Beam(length, section, STEEL), SOLID_BEAM_FREQUENCIES_HZ[:5],
                                                  Section(width, height))
-    return Beam(length, section, STEEL, modulus_scale, damping=EMPTY_BEAM_DAMPING)
+    return Beam(length, section, STEEL, modulus_scale, damping=EMPTY_BEAM_DAMPING, theory=theory)
 
 
 def paper_plate(hole_offset=0.0, hole_pitch=60e-3, line_mass=0.0, basis_size=10, material=STEEL):

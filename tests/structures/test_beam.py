@@ -130,3 +130,42 @@ def test_timoshenko_tends_to_euler_bernoulli_for_a_slender_beam(boundary):
 def test_an_unknown_theory_is_one_line():
     with pytest.raises(PdjaxInputError, match=r"^theory = 'reissner' is not one of 'euler-bernoulli', 'timoshenko'"):
         Beam(0.5, Section(0.05, 0.015), theory="reissner")
+
+
+# --------------------------------------------------------------------------- against the finite-element reference
+
+FE_RESULTS = __import__("pathlib").Path(__file__).resolve().parents[2] / "validation" / "fe" / "results"
+
+
+def _fe(name, key="bending_hz"):
+    import json
+
+    return np.array(json.loads((FE_RESULTS / f"{name}.json").read_text())[key])
+
+
+def test_the_drilled_paper_beam_as_timoshenko_matches_the_solid_fe_model():
+    """Modes 1–6 of the paper's drilled beam at the nominal modulus: the Timoshenko model within
+    0.2 % of the converged 3-D solid FE model that resolves the holes (validation/fe); the
+    Euler–Bernoulli model is 0.4–6.8 % high."""
+    from pdjax.paper.specimens import paper_beam
+
+    fe = _fe("beam")
+    timoshenko = paper_beam(theory="timoshenko")
+    f = np.asarray(timoshenko.modes(6).omega)[2:] / (2 * math.pi)
+    np.testing.assert_allclose(f, fe, rtol=2e-3)
+    euler = paper_beam(modulus_scale=1.0)
+    f_eb = np.asarray(euler.modes(6).omega)[2:] / (2 * math.pi)
+    assert np.all(f_eb / fe - 1 > 0.003) and f_eb[-1] / fe[-1] - 1 > 0.06
+
+
+def test_a_user_cantilever_with_holes_matches_the_solid_fe_model():
+    """The 400 × 40 × 20 mm cantilever with two 6 mm holes (the structure-file example's
+    geometry): Timoshenko within 1 % of FE at modes 1–6 (Euler–Bernoulli: up to 14 % high)."""
+    from pdjax.bed.material import Material
+    from pdjax.bed.packing import Hole
+
+    holes = tuple(Hole(6e-3, 0.4, lateral=s) for s in (-10e-3, 10e-3))
+    beam = Beam(0.4, Section(0.04, 0.02, holes), Material(7800.0, 2e11, 0.3), boundary="clamped-free",
+                theory="timoshenko")
+    f = np.asarray(beam.modes(6).omega) / (2 * math.pi)
+    np.testing.assert_allclose(f, _fe("cantilever"), rtol=1e-2)

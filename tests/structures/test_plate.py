@@ -330,3 +330,28 @@ def test_default_points_of_a_clamped_plate_see_every_mode():
                                                                           np.linspace(0, 0.8 * SIDE, 31)))[0]))
     assert np.all(w >= 0.05 * peak.reshape(8, -1).max(axis=1)[:, None])
     assert len({tuple(p) for p in np.round(points, 6)}) == 5
+
+
+def _fe_plate(name):
+    import json
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[2] / "validation" / "fe" / "results" / f"{name}.json"
+    return np.array(json.loads(path.read_text())["elastic_hz"][:8])
+
+
+def test_the_kirchhoff_plate_against_the_solid_fe_model():
+    """The paper's plate (Kirchhoff, strip-model holes) against the converged 3-D solid FE model
+    of the drilled plate: 1.6–5.6 % high (the solid plate 1.0–4.2 %: shear and rotary inertia,
+    which Kirchhoff theory leaves out at a/h = 23; the strip holes another 0.6–1.5 %). This
+    bound guards the state; the 1 % target is the strict xfail below."""
+    f = np.asarray(_freqs(paper_plate(basis_size=N_LEISSA)))[3:11]
+    ratio = f / _fe_plate("plate")
+    assert np.all(ratio > 1.0) and np.all(ratio < 1.06), ratio
+
+
+@pytest.mark.xfail(strict=True, reason="Kirchhoff plate and strip-model holes: 1.6-5.6 % above the solid FE model; "
+                                       "a Mindlin plate with resolved hole stiffness is needed for 1 %")
+def test_the_plate_model_within_one_percent_of_fe():
+    f = np.asarray(_freqs(paper_plate(basis_size=N_LEISSA)))[3:11]
+    np.testing.assert_allclose(f, _fe_plate("plate"), rtol=1e-2)
