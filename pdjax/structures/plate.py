@@ -63,6 +63,10 @@ from pdjax.structures.beam import bending_shapes
 
 #: Number of rigid-body modes of a free plate (translation and two rotations).
 RIGID_BODY_MODES = 3
+#: Plate theories: Kirchhoff (thin) or Mindlin (with transverse shear and rotary inertia).
+THEORIES = ("kirchhoff", "mindlin")
+#: Mindlin's transverse shear coefficient (Reissner's 5/6).
+SHEAR_COEFFICIENT = 5.0 / 6.0
 #: A plate edge's condition, and the beam end its beam functions take.
 EDGES = {"free": "free", "clamped": "clamped", "simply-supported": "pinned"}
 #: Minimum wall between a hole and a plate face or edge, or between parallel holes, m.
@@ -146,10 +150,14 @@ class Plate(AbstractStructure):
     basis_size: int = eqx.field(static=True, default=10)
     quadrature_order: int = eqx.field(static=True, default=100)
     edges: tuple = eqx.field(static=True, default=("free",) * 4)
+    theory: str = eqx.field(static=True, default="kirchhoff")
 
     def __init__(self, length, width, thickness, material=STEEL, holes_x=(), holes_y=(), line_mass_x=None,
                  line_mass_y=None, basis_size=10, quadrature_order=None, min_wall=MIN_WALL,
-                 damping=DEFAULT_STRUCTURAL_DAMPING, edges=("free",) * 4):
+                 damping=DEFAULT_STRUCTURAL_DAMPING, edges=("free",) * 4, theory="kirchhoff"):
+        if theory not in THEORIES:
+            raise PdjaxInputError(f"theory = {theory!r} is not one of {', '.join(map(repr, THEORIES))}")
+        self.theory = theory
         edges = (edges,) * 4 if isinstance(edges, str) else tuple(edges)
         if len(edges) != 4:
             raise PdjaxInputError(f"edges = {edges!r} must give the edges x = 0, x = a, y = 0, y = b (4 values)")
@@ -329,10 +337,58 @@ def _off_node_points(plate: Plate, modes=8, points=4, spacing=0.15):
     return xy[0], xy[1:]
 
 
-def stiffness_and_mass(plate: Plate):
-    """Ritz stiffness K (N/m) and mass M (kg) matrices, each (N², N²).
+def _rotation_indices(plate: Plate):
+    """Basis indices m·N + n of the Mindlin rotations: ψ_x on X′_m Y_n, ψ_y on X_m Y′_n, without
+    the functions a constant X_m (Y_n) turns into zero."""
+    n = plate.basis_size
+    (ends_x, ends_y), keep = plate.ends, lambda ends: [k for k in range(n) if not (k == 0 and ends == ("free", "free"))]
+    return (np.array([m * n + k for m in keep(ends_x) for k in range(n)]),
+            np.array([m * n + k for m in range(n) for k in keep(ends_y)]))
 
-    Index m·N + n is the function X_m(x)Y_n(y); w = Σ c X_mY_n, U = ½cᵀKc, T = ½ω²cᵀMc.
+
+def _bending(ix, iy, nu):
+    """Mindlin's bending energy form on (ψ_x, ψ_y) = (Σ b X′_mY_n, Σ c X_mY′_n) from 1-D matrices
+    ``ix``, ``iy`` ({(p, q): ∫X^(p)X^(q)}): the (b, b), (c, c) and (b, c) blocks of
+    ∫[ψ_x,x² + ψ_y,y² + 2ν ψ_x,x ψ_y,y + (1−ν)/2 (ψ_x,y + ψ_y,x)²] (each (N², N²))."""
+    twist = 0.5 * (1.0 - nu) * jnp.kron(ix[1, 1], iy[1, 1])
+    return (jnp.kron(ix[2, 2], iy[0, 0]) + twist, jnp.kron(ix[0, 0], iy[2, 2]) + twist,
+            nu * jnp.kron(ix[2, 0], iy[2, 0].T) + twist)
+
+
+def _mindlin(plate: Plate, M, ix, iy, lines):
+    """Mindlin's K and M on (a, b, c): w = Σ a X_mY_n, ψ_x = Σ b X′_mY_n, ψ_y = Σ c X_mY′_n.
+
+    U = (D/2)∫[ψ_x,x² + ψ_y,y² + 2ν ψ_x,x ψ_y,y + (1−ν)/2 (ψ_x,y + ψ_y,x)²] + (κGh/2)∫[(w_x −
+    ψ_x)² + (w_y − ψ_y)²], T = (ω²/2)∫[ρh w² + ρh³/12 (ψ_x² + ψ_y²)]: w_x and ψ_x share the
+    functions X′_mY_n, so the shear terms are (a − b) and (a − c) on one Gram matrix each, and
+    a = b = c is Kirchhoff's energy. ``M`` is the mass on w (holes and particles included);
+    ``lines`` (scale, ix, iy) per hole: the bending energy its material carried, removed
+    (``_bending`` on the hole's line, scale −E I_h/(1 − ν²))."""
+    mat, h = plate.material, plate.thickness
+    nu = mat.poisson_ratio
+    shear = SHEAR_COEFFICIENT * mat.youngs_modulus / (2.0 * (1.0 + nu)) * h
+    bx, cy = _rotation_indices(plate)
+    hx, hy = jnp.kron(ix[1, 1], iy[0, 0]), jnp.kron(ix[0, 0], iy[1, 1])
+    k_bb, k_cc, k_bc = (plate.flexural_rigidity * k for k in _bending(ix, iy, nu))
+    for scale, jx, jy in lines:
+        k_bb, k_cc, k_bc = (k + scale * dk for k, dk in zip((k_bb, k_cc, k_bc), _bending(jx, jy, nu)))
+    k_bb, k_cc = k_bb + shear * hx, k_cc + shear * hy
+    rot = mat.density * h**3 / 12.0
+    blocks_k = [[shear * (hx + hy), -shear * hx[:, bx], -shear * hy[:, cy]],
+                [-shear * hx[bx], k_bb[np.ix_(bx, bx)], k_bc[np.ix_(bx, cy)]],
+                [-shear * hy[cy], k_bc[np.ix_(bx, cy)].T, k_cc[np.ix_(cy, cy)]]]
+    zero = jnp.zeros
+    blocks_m = [[M, zero((M.shape[0], bx.size)), zero((M.shape[0], cy.size))],
+                [zero((bx.size, M.shape[0])), rot * hx[np.ix_(bx, bx)], zero((bx.size, cy.size))],
+                [zero((cy.size, M.shape[0])), zero((cy.size, bx.size)), rot * hy[np.ix_(cy, cy)]]]
+    return jnp.block(blocks_k), jnp.block(blocks_m)
+
+
+def stiffness_and_mass(plate: Plate):
+    """Ritz stiffness K (N/m) and mass M (kg) matrices.
+
+    Kirchhoff, (N², N²): index m·N + n is the function X_m(x)Y_n(y); w = Σ c X_mY_n,
+    U = ½cᵀKc, T = ½ω²cᵀMc. Mindlin: on (w, ψ_x, ψ_y)'s coefficients (``_mindlin``).
     """
     n, q = plate.basis_size, plate.quadrature_order
     a, b, h = plate.length, plate.width, plate.thickness
@@ -357,14 +413,24 @@ def stiffness_and_mass(plate: Plate):
         mass = -rho * area * full[0, 0] + mu * fill[0, 0]
         stiff = -E * second_moment * full[2, 2]
         order = (lambda u, v: jnp.kron(u, v)) if along_is_x else (lambda u, v: jnp.kron(v, u))
-        return order(stiff, point), order(mass, point)
+        values = beam_basis(0.5 * across_length + hole.lateral, across_length, n, across_ends)
+        at_line = {(p, q): jnp.outer(values[p], values[q]) for p, q in ((0, 0), (1, 1), (2, 2), (2, 0))}
+        bending = (-E * second_moment / (1.0 - nu**2), full, at_line) if along_is_x else (
+            -E * second_moment / (1.0 - nu**2), at_line, full)
+        return order(stiff, point), order(mass, point), bending
 
-    for hole, mu in zip(plate.holes_x, plate.line_mass_x):
-        dK, dM = line(hole, mu, a, b, True)
-        K, M = K + dK, M + dM
-    for hole, mu in zip(plate.holes_y, plate.line_mass_y):
-        dK, dM = line(hole, mu, b, a, False)
-        K, M = K + dK, M + dM
+    lines = []  # per hole the bending energy its material carried (Mindlin)
+    for holes, masses, along_is_x in ((plate.holes_x, plate.line_mass_x, True), (plate.holes_y, plate.line_mass_y,
+                                                                                 False)):
+        for hole, mu in zip(holes, masses):
+            dK, dM, bending = line(hole, mu, a if along_is_x else b, b if along_is_x else a, along_is_x)
+            M = M + dM
+            if plate.theory == "mindlin":
+                lines.append(bending)
+            else:  # Kirchhoff's strip model: the bending stiffness along the hole's axis only
+                K = K + dK
+    if plate.theory == "mindlin":
+        K, M = _mindlin(plate, M, ix, iy, lines)
     return 0.5 * (K + K.T), 0.5 * (M + M.T)
 
 
@@ -444,8 +510,18 @@ def _fields(plate: Plate, coefficients, x, y, orders):
     by = beam_basis(y, plate.width, n, ends_y)
     c = jnp.asarray(coefficients)
     vector = c.ndim == 1
-    c = c.reshape(n, n, -1)
-    out = tuple(jnp.einsum("mnk,m...,n...->k...", c, bx[p], by[q]) for p, q in orders)
+    c = c.reshape(c.shape[0], -1)
+    if plate.theory == "mindlin":  # w on a; its slopes and curvatures are the rotations' (ψ_x, ψ_y)
+        rx, ry = _rotation_indices(plate)
+        a, b = c[:n * n], jnp.zeros_like(c[:n * n]).at[rx].set(c[n * n:n * n + rx.size])
+        cc = jnp.zeros_like(c[:n * n]).at[ry].set(c[n * n + rx.size:])
+        fields = {(0, 0): (a, 0, 0), (1, 0): (b, 1, 0), (0, 1): (cc, 0, 1), (2, 0): (b, 2, 0), (0, 2): (cc, 0, 2),
+                  (1, 1): (0.5 * (b + cc), 1, 1)}
+        out = tuple(jnp.einsum("mnk,m...,n...->k...", f.reshape(n, n, -1), bx[p], by[q])
+                    for f, p, q in (fields[o] for o in orders))
+    else:
+        c = c.reshape(n, n, -1)
+        out = tuple(jnp.einsum("mnk,m...,n...->k...", c, bx[p], by[q]) for p, q in orders)
     return tuple(o[0] for o in out) if vector else out
 
 
@@ -465,6 +541,9 @@ def mode_coefficients(plate: Plate, num_modes):
         return f[elastic], c[:, elastic]
     _, mass = stiffness_and_mass(plate)
     select = jnp.eye(n * n)[:, jnp.array(plate.rigid_functions)]
+    if plate.theory == "mindlin":  # a rigid motion turns the sections with it: ψ = ∇w
+        rx, ry = _rotation_indices(plate)
+        select = jnp.concatenate([select, select[rx], select[ry]])
     lower = jnp.linalg.cholesky(select.T @ mass @ select)
     rigid = select @ jnp.linalg.inv(lower).T
     return jnp.concatenate([jnp.zeros(r), f[elastic]]), jnp.concatenate([rigid, c[:, elastic]], axis=1)

@@ -11,7 +11,8 @@
                                   # plate: free (default), clamped or simply-supported for every edge,
                                   # or a list of four for the edges x = 0, x = length, y = 0, y = width
     structural_damping = 0.001    # optional: the host's modal damping ratio (default 0.001)
-    theory = "timoshenko"         # beam: "timoshenko" (default: shear and rotary inertia) or "euler-bernoulli"
+    theory = "timoshenko"         # beam: "timoshenko" (default: shear and rotary inertia) or "euler-bernoulli";
+                                  # plate: "mindlin" (default) or "kirchhoff"
     [structure.material]          # or: material = "steel" | "aluminium" | "stainless_steel"
     density_kg_m3 = 7850.0
     youngs_modulus_pa = 2.0e11
@@ -44,9 +45,10 @@ from pdjax.bed.material import ALUMINIUM, DIAMETER_RANGE, PARTICLE_MATERIALS, ST
 from pdjax.bed.packing import Hole, ParticleBed
 from pdjax.model.system import modal_system
 from pdjax.paper.specimens import Protocol
-from pdjax.structures.base import DEFAULT_STRUCTURAL_DAMPING, AbstractStructure
+from pdjax.structures.base import DEFAULT_STRUCTURAL_DAMPING, AbstractStructure, TestSetup
 from pdjax.structures.beam import BOUNDARIES, THEORIES, Beam, Section
 from pdjax.structures.plate import EDGES, MIN_WALL, Plate
+from pdjax.structures.plate import THEORIES as PLATE_THEORIES
 
 #: Named structure materials (``material = "steel"``).
 STRUCTURE_MATERIALS = {"steel": STEEL, "aluminium": ALUMINIUM, "stainless_steel": STAINLESS_STEEL}
@@ -69,6 +71,7 @@ class Specimen(eqx.Module):
 
     structure: AbstractStructure
     hole_beds: tuple
+    setup: TestSetup  # the structure's default test points, computed once (concrete)
     kind: str = eqx.field(static=True)
     path: str = eqx.field(static=True)
     source: str = eqx.field(static=True, default="{}")  # the file's tables as JSON: the provenance
@@ -89,6 +92,7 @@ class Specimen(eqx.Module):
     def system(self, bed, num_modes=None, **kwargs):
         """``modal_system`` of the structure with ``bed`` in every hole without its own."""
         num_modes = self.protocol.model_modes if num_modes is None else num_modes
+        kwargs.setdefault("setup", self.setup)
         return modal_system(self.structure, self.beds(bed), int(num_modes), **kwargs)
 
 
@@ -222,7 +226,7 @@ def from_table(table, path="structure file"):
     kind = _choice(path, s.get("kind") if isinstance(s, dict) else s, "structure.kind", ("beam", "plate"))
     depth_key = "height_mm" if kind == "beam" else "thickness_mm"
     _keys(path, s, ("kind", "length_mm", "width_mm", depth_key, "boundary", "structural_damping", "material")
-          + (("theory",) if kind == "beam" else ()), "structure")
+          + ("theory",), "structure")
     length = _number(path, s, "length_mm", 1.0, 1e5, "mm", prefix="structure.")
     width = _number(path, s, "width_mm", 1.0, 1e5, "mm", prefix="structure.")
     depth = _number(path, s, depth_key, 0.1, 1e4, "mm", prefix="structure.")
@@ -247,11 +251,12 @@ def from_table(table, path="structure file"):
             _choice(path, edge, "structure.boundary", EDGES)
         xs = [(h, b) for h, d, b in holes if d == "x"]
         ys = [(h, b) for h, d, b in holes if d == "y"]
+        theory = _choice(path, s.get("theory", "mindlin"), "structure.theory", PLATE_THEORIES)
         structure = Plate(length * 1e-3, width * 1e-3, depth * 1e-3, material, [h for h, _ in xs], [h for h, _ in ys],
-                          basis_size=PLATE_BASIS, damping=damping, edges=tuple(edges))
+                          basis_size=PLATE_BASIS, damping=damping, edges=tuple(edges), theory=theory)
         beds = tuple(b for _, b in xs + ys)  # the plate's hole order: x-holes first
     source = json.dumps({k: table[k] for k in TABLES if k in table}, sort_keys=True)
-    return Specimen(structure, beds, kind, str(path), source)
+    return Specimen(structure, beds, structure.default_setup(), kind, str(path), source)
 
 
 def has_structure(table):

@@ -1,4 +1,4 @@
-"""Free–free Kirchhoff plate by Rayleigh–Ritz (paper Section 8)."""
+"""The plate by Rayleigh–Ritz (paper Section 8): Kirchhoff and Mindlin, free, clamped and supported edges."""
 
 import math
 
@@ -12,6 +12,7 @@ from helpers import HOLE_RADIUS as R
 from pdjax._validate import PdjaxInputError
 from pdjax.bed.material import STEEL, Material
 from pdjax.bed.packing import Hole
+from pdjax.paper import paper_plate
 from pdjax.structures.plate import (
     Plate,
     elastic_frequencies,
@@ -21,7 +22,6 @@ from pdjax.structures.plate import (
     natural_frequencies,
     stiffness_and_mass,
 )
-from pdjax.paper import paper_plate
 
 SIDE, H, RHO, E, NU = 0.3, 13e-3, 7800.0, 2.0e11, 0.3
 #: Free square plate, ν = 0.3, λ = ω a² √(ρh/D), first eight elastic modes (Leissa).
@@ -83,7 +83,8 @@ LEISSA_EDGES = {
     ("simply-supported", "free", "simply-supported", "free"): [3.369, 17.41, 19.37, 38.29, 51.32],
 }
 #: Rigid-body modes the edges leave: a simply supported edge alone lets the plate turn about it.
-RIGID_EDGES = {("simply-supported", "free", "free", "free"): 1, ("simply-supported", "simply-supported", "free", "free"): 0,
+RIGID_EDGES = {("simply-supported", "free", "free", "free"): 1,
+               ("simply-supported", "simply-supported", "free", "free"): 0,
                ("free",) * 4: 3, ("clamped", "free", "free", "free"): 0}
 
 
@@ -342,16 +343,69 @@ def _fe_plate(name):
 
 def test_the_kirchhoff_plate_against_the_solid_fe_model():
     """The paper's plate (Kirchhoff, strip-model holes) against the converged 3-D solid FE model
-    of the drilled plate: 1.6–5.6 % high (the solid plate 1.0–4.2 %: shear and rotary inertia,
-    which Kirchhoff theory leaves out at a/h = 23; the strip holes another 0.6–1.5 %). This
-    bound guards the state; the 1 % target is the strict xfail below."""
+    of the drilled plate: 1.6–5.6 % high (the solid plate 1.0–4.2 %: the shear and rotary
+    inertia Kirchhoff theory leaves out at a/h = 23; the strip holes another 0.6–1.5 %)."""
     f = np.asarray(_freqs(paper_plate(basis_size=N_LEISSA)))[3:11]
     ratio = f / _fe_plate("plate")
     assert np.all(ratio > 1.0) and np.all(ratio < 1.06), ratio
 
 
-@pytest.mark.xfail(strict=True, reason="Kirchhoff plate and strip-model holes: 1.6-5.6 % above the solid FE model; "
-                                       "a Mindlin plate with resolved hole stiffness is needed for 1 %")
-def test_the_plate_model_within_one_percent_of_fe():
-    f = np.asarray(_freqs(paper_plate(basis_size=N_LEISSA)))[3:11]
-    np.testing.assert_allclose(f, _fe_plate("plate"), rtol=1e-2)
+def _mindlin_pinned(m, n, a, b, h, material):
+    """Lowest ω (rad/s) of mode (m, n) of a simply supported Mindlin plate: the 3 × 3 problem of
+    w ∝ sin sin, ψ_x ∝ cos sin, ψ_y ∝ sin cos (κ = 5/6)."""
+    from scipy.linalg import eigh
+
+    e, nu, rho = (float(v) for v in (material.youngs_modulus, material.poisson_ratio, material.density))
+    d, s = e * h**3 / (12 * (1 - nu**2)), 5 / 6 * e / (2 * (1 + nu)) * h
+    kx, ky = m * math.pi / a, n * math.pi / b
+    k = np.array([[s * (kx**2 + ky**2), -s * kx, -s * ky],
+                  [-s * kx, d * (kx**2 + 0.5 * (1 - nu) * ky**2) + s, 0.5 * d * (1 + nu) * kx * ky],
+                  [-s * ky, 0.5 * d * (1 + nu) * kx * ky, d * (ky**2 + 0.5 * (1 - nu) * kx**2) + s]])
+    return math.sqrt(eigh(k, np.diag([rho * h, rho * h**3 / 12, rho * h**3 / 12]), eigvals_only=True)[0])
+
+
+def test_mindlin_plate_is_the_exact_simply_supported_solution():
+    """A thick simply supported plate (a/h = 10): the Ritz modes on the beam functions and
+    their slopes equal the closed-form Mindlin frequencies; Kirchhoff's are 4–12 % higher."""
+    plate = Plate(0.3, 0.2, 0.03, STEEL, basis_size=6, edges="simply-supported", theory="mindlin")
+    f = np.sort(np.asarray(_freqs(plate)))[:5]
+    exact = np.sort([_mindlin_pinned(m, n, 0.3, 0.2, 0.03, STEEL) / (2 * math.pi)
+                     for m in range(1, 5) for n in range(1, 5)])[:5]
+    np.testing.assert_allclose(f, exact, rtol=1e-8)
+    kirchhoff = np.asarray(_freqs(Plate(0.3, 0.2, 0.03, STEEL, basis_size=6, edges="simply-supported")))[:5]
+    assert np.all(kirchhoff > 1.04 * f)
+
+
+def test_mindlin_tends_to_kirchhoff_for_a_thin_plate():
+    thin = (0.3, 0.3, 1e-3, Material(RHO, E, NU))
+    f_m = np.asarray(_freqs(Plate(*thin, basis_size=8, theory="mindlin")))[3:9]
+    f_k = np.asarray(_freqs(Plate(*thin, basis_size=8)))[3:9]
+    np.testing.assert_allclose(f_m, f_k, rtol=1e-3)
+    assert np.all(f_m <= f_k * (1 + 1e-9))
+
+
+def test_mindlin_plate_against_the_solid_fe_model():
+    """Mindlin's plate on 16 × 16 functions: the solid plate within 1 % of FE (modes 1–8; the free
+    edges' boundary layers converge slowly: 1.5 % at 10 × 10); drilled, the holes as lines of
+    removed bending energy, within 2 % (they stiffen the plate 0.5–1 % more than FE finds)."""
+    solid = Plate(SIDE, SIDE, H, Material(RHO, E, NU), basis_size=16, theory="mindlin")
+    np.testing.assert_allclose(np.asarray(_freqs(solid))[3:11], _fe_plate("plate_solid"), rtol=1e-2)
+    base = paper_plate(basis_size=16)
+    drilled = Plate(base.length, base.width, base.thickness, base.material, base.holes_x, base.holes_y, basis_size=16,
+                    theory="mindlin")
+    np.testing.assert_allclose(np.asarray(_freqs(drilled))[3:11], _fe_plate("plate"), rtol=2e-2)
+
+
+@pytest.mark.xfail(strict=True, reason="the drilled Mindlin plate is 0.7-1.9 % above the solid FE model: the holes "
+                                       "as lines of removed bending energy miss their series compliance across the "
+                                       "axis; a resolved hole model is needed for 1 %")
+def test_the_drilled_plate_model_within_one_percent_of_fe():
+    base = paper_plate(basis_size=16)
+    drilled = Plate(base.length, base.width, base.thickness, base.material, base.holes_x, base.holes_y, basis_size=16,
+                    theory="mindlin")
+    np.testing.assert_allclose(np.asarray(_freqs(drilled))[3:11], _fe_plate("plate"), rtol=1e-2)
+
+
+def test_an_unknown_plate_theory_is_one_line():
+    with pytest.raises(PdjaxInputError, match=r"^theory = 'reissner' is not one of 'kirchhoff', 'mindlin'"):
+        Plate(SIDE, SIDE, H, STEEL, theory="reissner")

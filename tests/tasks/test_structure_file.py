@@ -103,6 +103,7 @@ width_mm = 300.0
 thickness_mm = 10.0
 boundary = "clamped"
 material = "steel"
+theory = "kirchhoff"
 """
     code, out, _ = run(capsys, "modes", "--config", _file(tmp_path, text), "--count", "3", "--json")
     assert code == 0
