@@ -24,7 +24,7 @@
     direction = "x"               # plate only: the axis the hole runs along, "x" or "y"
     fill_start_mm = 0.0           # optional, default the whole hole
     fill_end_mm = 400.0
-    # [holes.bed]                 # optional: this hole's own particles
+    # [holes.bed]                 # optional: this hole's own diameter_mm and packing (one material)
     [bed]                         # the particles, for every hole unless a hole overrides it
     material = "tungsten_carbide"
     diameter_mm = 0.5
@@ -86,18 +86,21 @@ class Specimen(eqx.Module):
         return PROTOCOLS[self.kind]
 
     def beds(self, bed):
-        """One bed per hole: each hole's own, else ``bed`` (the command's; ``None``: empty)."""
-        return tuple(bed if own is None else own for own in self.hole_beds)
+        """One bed per hole: each hole's own, else ``bed`` (the command's; ``None``: empty). The
+        holes' particles are one material (their sizes and packings may differ)."""
+        beds = tuple(bed if own is None else own for own in self.hole_beds)
+        names = {b.material.name for b in beds if b is not None}
+        if len(names) > 1:
+            raise PdjaxInputError(f"{self.path}: the holes' beds are of {', '.join(sorted(names))}: every hole's "
+                                  "particles must be one material ([bed] or --material; a [holes.bed] may change "
+                                  "diameter_mm and packing)")
+        return beds
 
     def system(self, bed, num_modes=None, **kwargs):
         """``modal_system`` of the structure with ``bed`` in every hole without its own."""
         num_modes = self.protocol.model_modes if num_modes is None else num_modes
         kwargs.setdefault("setup", self.setup)
         return modal_system(self.structure, self.beds(bed), int(num_modes), **kwargs)
-
-
-def _where(path, key):
-    return f"{path}: {key}"
 
 
 def _number(path, table, key, lo, hi, unit, default=None, lo_open=False, prefix=""):
@@ -111,10 +114,9 @@ def _number(path, table, key, lo, hi, unit, default=None, lo_open=False, prefix=
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise PdjaxInputError(f"{path}: {name} = {io.short(value)} must be a number ({unit or 'dimensionless'})")
     value = float(value)
-    low = f"({lo:g}" if lo_open else f"[{lo:g}"
+    low, unit_s = (f"({lo:g}" if lo_open else f"[{lo:g}"), (f" {unit}" if unit else "")
     if not math.isfinite(value) or value > hi or value < lo or (lo_open and value == lo):
-        raise PdjaxInputError(f"{path}: {name} = {value:g} {unit} is outside the allowed range {low}, {hi:g}] {unit}"
-                              .replace("  ", " "))
+        raise PdjaxInputError(f"{path}: {name} = {value:g}{unit_s} is outside the allowed range {low}, {hi:g}]{unit_s}")
     return value
 
 
@@ -127,7 +129,7 @@ def _keys(path, table, allowed, name):
 
 
 def _choice(path, value, name, allowed):
-    if value not in allowed:
+    if not isinstance(value, str) or value not in allowed:
         raise PdjaxInputError(f"{path}: {name} = {io.short(value)} is not one of {', '.join(map(repr, allowed))}")
     return value
 
@@ -145,32 +147,33 @@ def _material(path, table):
                     _number(path, value, keys[2], -0.99, 0.49, "", prefix=prefix), name="user")
 
 
+def _bed_values(path, table, name):
+    """The values a bed table gives ({material, diameter_mm, packing}, those present), checked."""
+    _keys(path, table, ("material", "diameter_mm", "packing"), name)
+    out = {}
+    if "material" in table:
+        out["material"] = _choice(path, table["material"], f"{name}.material", PARTICLE_MATERIALS)
+    for key, lo, hi, unit, lo_open in (("diameter_mm", DIAMETER_RANGE[0] * 1e3, DIAMETER_RANGE[1] * 1e3, "mm", False),
+                                       ("packing", 0.0, 1.0, "", True)):
+        if key in table:
+            out[key] = _number(path, table, key, lo, hi, unit, lo_open=lo_open, prefix=f"{name}.")
+    return out
+
+
 def _bed(path, table, name):
-    keys = ("material", "diameter_mm", "packing")
-    _keys(path, table, keys, name)
-    material = _choice(path, table.get("material", "tungsten_carbide"), f"{name}.material", PARTICLE_MATERIALS)
-    diameter = _number(path, table, "diameter_mm", DIAMETER_RANGE[0] * 1e3, DIAMETER_RANGE[1] * 1e3, "mm",
-                       prefix=f"{name}.")
-    packing = _number(path, table, "packing", 0.0, 1.0, "", lo_open=True, prefix=f"{name}.")
-    return {"material": material, "diameter_mm": diameter, "packing": packing}
+    """A hole's own ``ParticleBed`` (its [holes.bed] table: diameter and packing needed)."""
+    values = _bed_values(path, table, name)
+    for key in ("diameter_mm", "packing"):
+        if key not in values:
+            raise PdjaxInputError(f"{path}: {name}.{key} is missing")
+    return ParticleBed(PARTICLE_MATERIALS[values.get("material", "tungsten_carbide")], values["diameter_mm"] * 1e-3,
+                       values["packing"])
 
 
 def bed_defaults(path, table):
     """The [bed] table's values as the commands' option defaults: {material, diameter_mm, packing}
     (those given)."""
-    if "bed" not in table:
-        return {}
-    bed = table["bed"]
-    _keys(path, bed, ("material", "diameter_mm", "packing"), "bed")
-    out = {}
-    if "material" in bed:
-        out["material"] = _choice(path, bed["material"], "bed.material", PARTICLE_MATERIALS)
-    if "diameter_mm" in bed:
-        out["diameter_mm"] = _number(path, bed, "diameter_mm", DIAMETER_RANGE[0] * 1e3, DIAMETER_RANGE[1] * 1e3,
-                                     "mm", prefix="bed.")
-    if "packing" in bed:
-        out["packing"] = _number(path, bed, "packing", 0.0, 1.0, "", lo_open=True, prefix="bed.")
-    return out
+    return _bed_values(path, table["bed"], "bed") if "bed" in table else {}
 
 
 def _holes(path, table, kind, length, width, depth):
@@ -209,10 +212,7 @@ def _holes(path, table, kind, length, width, depth):
             if gap < MIN_WALL_MM:
                 raise PdjaxInputError(f"{path}: holes[{j}] and {name} overlap: their wall is {gap:g} mm, at least "
                                       f"{MIN_WALL_MM:g} mm is allowed")
-        bed = None
-        if "bed" in h:
-            spec = _bed(path, h["bed"], f"{name}.bed")
-            bed = ParticleBed(PARTICLE_MATERIALS[spec["material"]], spec["diameter_mm"] * 1e-3, spec["packing"])
+        bed = _bed(path, h["bed"], f"{name}.bed") if "bed" in h else None
         hole = Hole(diameter * 1e-3, along * 1e-3, start * 1e-3, end * 1e-3, offset * 1e-3, lateral * 1e-3)
         out.append((hole, direction, bed))
     return out

@@ -136,3 +136,25 @@ def test_bad_structure_files_are_one_line_naming_the_key(capsys, tmp_path, chang
 def test_a_design_study_does_not_take_a_structure_file(capsys, tmp_path):
     code, _, err = run(capsys, "optimise", "--config", _file(tmp_path, BRACKET), "--out", str(tmp_path / "s"))
     assert code == 2 and len(err.strip().splitlines()) == 1 and "does not take a [structure] table" in err
+
+
+def test_a_hole_with_its_own_bed_keeps_it(tmp_path):
+    """[holes.bed] overrides [bed] for that hole only: the particle mass is each hole's own
+    ψ ρ Θ V (0.3 mm at Θ = 0.5 in the second hole, the command's bed in the first); a hole of
+    another material is one line (the beds share one material)."""
+    from pdjax import io
+    from pdjax._validate import PdjaxInputError
+    from pdjax.bed.material import STAINLESS_STEEL
+    from pdjax.bed.packing import ParticleBed
+    from pdjax.tasks.structure_file import from_table
+
+    text = BRACKET.replace("fill_end_mm = 400.0", "fill_end_mm = 400.0\n[holes.bed]\ndiameter_mm = 0.3\npacking = 0.5")
+    specimen = from_table(io.read_toml(_file(tmp_path, text)))
+    bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 0.9)
+    beds = specimen.beds(bed)
+    assert beds[0] is bed and float(beds[1].diameter) == 0.3e-3 and float(beds[1].packing) == 0.5
+    system = specimen.system(bed, 2)
+    expected = PSI_SETTLED * math.pi * 0.003**2 * float(TUNGSTEN_CARBIDE.density) * (0.9 * 0.4 + 0.5 * 0.3)
+    assert float(system.particle_mass) == pytest.approx(expected, rel=1e-6)
+    with pytest.raises(PdjaxInputError, match="must be one material"):
+        specimen.beds(ParticleBed(STAINLESS_STEEL, 0.5e-3, 0.9))
