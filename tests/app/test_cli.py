@@ -531,3 +531,29 @@ def test_the_top_level_help_says_what_pdjax_and_each_command_do(capsys):
         assert line is not None, name
         following = out.splitlines()[out.splitlines().index(line) + 1].strip()
         assert len(line.split()) > 1 or following, f"{name} has no summary in pdjax --help"
+
+
+@pytest.mark.slow
+def test_damping_frf_route_writes_coherence_beside_each_frf(capsys, tmp_path):
+    """The simulated test's files: per point an accelerance and a coherence set (γ² in [0, 1]);
+    point #1's set, read back and fitted as a measurement, gives the reported ζ."""
+    import numpy as np
+    import pyuff
+
+    from pdjax import paper, uff
+    from pdjax.tasks import calibration, measured
+
+    out_dir = tmp_path / "frf"
+    code, out, _ = run(capsys, "damping", "--route", "frf", "--averages", "1", "--resolution-hz", "2", "--json",
+                       "--out", str(out_dir))
+    assert code == 0
+    data = json.loads(out)
+    raw = pyuff.UFF(str(out_dir / "frf.uff")).read_sets()
+    assert [(r["type"], r.get("func_type"), r.get("rsp_node")) for r in raw[1:]] == [
+        (58, 4, 1), (58, 6, 1), (58, 4, 2), (58, 6, 2), (58, 4, 3), (58, 6, 3)]
+    coherence = np.concatenate([np.asarray(r["data"]) for r in raw[2::2]])
+    assert np.all((coherence >= -1e-12) & (coherence <= 1 + 1e-9))
+    bands = calibration.beam_bands(paper.paper_beam())
+    _, zeta = measured.measured_damping(uff.read_frf(str(out_dir / "frf.uff"))[0],
+                                        tuple(tuple(float(x) for x in b) for b in bands))
+    np.testing.assert_allclose(zeta, [m["zeta"] for m in data["modes"]], rtol=1e-4)
