@@ -8,8 +8,8 @@ import sys
 import pytest
 from helpers import read_tidy_csv
 
-from pdjax.paper.specimens import paper_beam
 from pdjax.app.cli import main
+from pdjax.paper.specimens import paper_beam
 
 
 def run(capsys, *argv):
