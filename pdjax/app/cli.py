@@ -367,10 +367,7 @@ def _simulate_outputs(args, out, r, config, header, columns):
         freqs, h, coh = welch_h1(r.acceleration, r.force, fs, len(r.ts), overlap=0.0, window="boxcar")
     else:
         freqs, h, coh = welch_h1(r.acceleration, r.force, fs, int(min(len(r.ts), round(fs / args.resolution_hz))))
-    io.write_csv(os.path.join(out, "frf.csv"),
-                 ["frequency_hz"] + [f"{p}_point{i + 1}" for i in range(h.shape[0])
-                                     for p in ("accelerance_re_m_s2_per_n", "accelerance_im_m_s2_per_n", "coherence")],
-                 [freqs] + [c for i in range(h.shape[0]) for c in (h[i].real, h[i].imag, coh[i])])
+    _frf_csv(os.path.join(out, "frf.csv"), freqs, h, coh)
     ledger = {k: float(v[-1]) for k, v in r.ledger.items()}
     io.write_json(os.path.join(out, "ledger.json"),
                   {**io.provenance(config), "energy_J": ledger, "stored_J": float(r.stored[-1]),
