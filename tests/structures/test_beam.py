@@ -169,3 +169,24 @@ def test_a_user_cantilever_with_holes_matches_the_solid_fe_model():
                 theory="timoshenko")
     f = np.asarray(beam.modes(6).omega) / (2 * math.pi)
     np.testing.assert_allclose(f, _fe("cantilever"), rtol=1e-2)
+
+
+@pytest.mark.parametrize("boundary", ["free-free", "clamped-free"])
+def test_timoshenko_frequency_gradient_matches_central_differences(boundary):
+    """∂(Σ f_k)/∂h of the Timoshenko beam (modes 1–4, a drilled section): autodiff equals central
+    differences at two step sizes, and is finite."""
+    import jax
+
+    from helpers import central_difference
+    from pdjax.bed.packing import Hole
+
+    def total(h):
+        section = Section(0.04, h, (Hole(6e-3, 0.4, lateral=-10e-3), Hole(6e-3, 0.4, lateral=10e-3)))
+        beam = Beam(0.4, section, STEEL, boundary=boundary, theory="timoshenko")
+        return jnp.sum(beam.modes(4).omega[beam.rigid_modes:])
+
+    h0 = 0.02
+    grad = float(jax.grad(total)(jnp.asarray(h0)))
+    assert math.isfinite(grad) and grad > 0
+    for step in (1e-5, 1e-6):
+        assert grad == pytest.approx(central_difference(total, h0, step), rel=1e-5)

@@ -409,3 +409,19 @@ def test_the_drilled_plate_model_within_one_percent_of_fe():
 def test_an_unknown_plate_theory_is_one_line():
     with pytest.raises(PdjaxInputError, match=r"^theory = 'reissner' is not one of 'kirchhoff', 'mindlin'"):
         Plate(SIDE, SIDE, H, STEEL, theory="reissner")
+
+
+def test_mindlin_frequency_gradient_matches_central_differences():
+    """∂f/∂h of a clamped–free Mindlin plate's first elastic mode (no repeated pair): autodiff
+    equals central differences at two step sizes."""
+    from helpers import central_difference
+
+    def first(h):
+        plate = Plate(SIDE, 0.8 * SIDE, h, STEEL, basis_size=6, edges=("clamped", "free", "free", "free"),
+                      theory="mindlin")
+        return _freqs(plate)[0]
+
+    grad = float(jax.grad(first)(jnp.asarray(H)))
+    assert math.isfinite(grad) and grad > 0
+    for step in (1e-6, 1e-7):
+        assert grad == pytest.approx(central_difference(first, H, step), rel=1e-5)
