@@ -176,8 +176,8 @@ def test_timoshenko_frequency_gradient_matches_central_differences(boundary):
     """∂(Σ f_k)/∂h of the Timoshenko beam (modes 1–4, a drilled section): autodiff equals central
     differences at two step sizes, and is finite."""
     import jax
-
     from helpers import central_difference
+
     from pdjax.bed.packing import Hole
 
     def total(h):
