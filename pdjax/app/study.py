@@ -2,7 +2,8 @@
 
 A study is a flat TOML table (``optimise/beam.toml``, ``optimise/plate.toml``: every key with
 its default); ``structure = "beam" | "plate"`` (default "beam") picks the design space, once
-(``STUDIES``); everything else is common: the checked configuration (one line naming the
+(``STUDIES``); a beam study's ``structure_file`` (a ``pdjax.tasks.structure_file`` TOML,
+relative to the study's file) designs that beam instead of the paper's; everything else is common: the checked configuration (one line naming the
 key, the value and the allowed range on a bad one), the paper's configurations evaluated on
 the same route and objective, the optimiser driver (``pdjax.tasks.design.run``: seeded starts
 per material, checkpoints, ``--resume``), the time-domain check of the optimum, and the
@@ -339,6 +340,7 @@ class BeamStudy:
         **{k: COMMON[k] for k in ("starts", "seed", "learning_rate", "start_scale", "checkpoint_every",
                                   "shear_nodes", "time_domain", "closure", "force_rms_n")},
         "match_paper_mass": (True, bool, None, None, ""),
+        "structure_file": ("", str, None, None, ""),  # your own beam (pdjax.tasks.structure_file); "": the paper's
     }
     #: The paper's tested beam configurations (Table 4): particle sizes (mm) × packing ratios,
     #: every hole filled over its full length, holes at lateral −12.5, 0, 12.5 mm on the mid-plane.
@@ -346,8 +348,11 @@ class BeamStudy:
     route = "calibrated linearised model (pdjax.model.linear, calibration.SETTINGS); check: frf_damping"
 
     def check(self, config, where):
-        # the beam's configuration keeps no ``structure`` key (its hash predates the key)
+        # the beam's configuration keeps no ``structure`` key (its hash predates the key), nor an
+        # empty ``structure_file``
         config.pop("structure")
+        if not config["structure_file"]:
+            config.pop("structure_file")
         _level(config, where)
         if config["diameter_mm_max"] > config["hole_diameter_mm"] / 5.0:
             raise PdjaxInputError(f"{where}: key 'diameter_mm_max' = {config['diameter_mm_max']!r} is outside the "
@@ -357,13 +362,24 @@ class BeamStudy:
     def space(self, config, progress):
         from pdjax.tasks.design import beam_space
 
+        host = setup = None
+        if config.get("structure_file"):  # a beam of your own: its geometry, material, boundary, holes
+            from pdjax.tasks import structure_file
+
+            specimen = structure_file.from_table(io.read_toml(config["structure_file"]), config["structure_file"])
+            if specimen.kind != "beam":
+                raise PdjaxInputError(f"structure_file = {config['structure_file']!r} describes a {specimen.kind}: "
+                                      "the beam study takes a beam")
+            host, setup = specimen.structure, specimen.setup
+            progress(f"your beam from {config['structure_file']}: {len(host.holes())} holes; the study's holes and "
+                     "hole_diameter_mm come from it")
         return beam_space(holes=config["holes"], hole_diameter=config["hole_diameter_mm"] * 1e-3,
                           mass_budget_fraction=config["mass_budget_fraction"],
                           diameter_range=(config["diameter_mm_min"] * 1e-3, config["diameter_mm_max"] * 1e-3),
                           packing_min=config["packing_min"], min_fill_length=config["min_fill_length_mm"] * 1e-3,
                           max_offset=None if config["max_offset_mm"] < 0 else config["max_offset_mm"] * 1e-3,
                           shear_nodes=config["shear_nodes"], closure=config["closure"],
-                          force_rms=_level(config, "config"))
+                          force_rms=_level(config, "config"), host=host, setup=setup)
 
     def band(self, config, space):
         return tuple(config["band_hz"])
@@ -563,11 +579,13 @@ def load_config(path=None, overrides=None):
     if not isinstance(structure, str):
         from pdjax._validate import PdjaxInputError
 
-        raise PdjaxInputError(f"config {path}: key 'structure' must be 'beam' or 'plate' (the paper's specimens): a "
-                              "design study does not take a [structure] table of your own structure")
+        raise PdjaxInputError(f"config {path}: key 'structure' must be 'beam' or 'plate': a design study does not "
+                              "take a [structure] table; name your beam's file with structure_file = \"FILE.toml\"")
     study = STUDIES.get(structure, STUDIES["beam"])
     defaults = {"structure": (study.name, str, None, None, ""), **study.DEFAULTS}
     config, where = read_config(path, overrides, defaults, {**CHOICES, "structure": tuple(STUDIES)})
+    if config.get("structure_file") and path is not None:  # relative to the study's own file
+        config["structure_file"] = os.path.join(os.path.dirname(os.path.abspath(path)), config["structure_file"])
     study.check(config, where)
     return study, config
 

@@ -158,3 +158,21 @@ def test_a_hole_with_its_own_bed_keeps_it(tmp_path):
     assert float(system.particle_mass) == pytest.approx(expected, rel=1e-6)
     with pytest.raises(PdjaxInputError, match="must be one material"):
         specimen.beds(ParticleBed(STAINLESS_STEEL, 0.5e-3, 0.9))
+
+
+@pytest.mark.slow
+def test_a_design_study_of_your_own_beam(capsys, tmp_path):
+    """``optimise`` with ``structure_file``: the study designs the file's two holes in the
+    clamped bracket (its modes, ~100 Hz first, not the paper's beam's 330 Hz), within the
+    budget, every constraint satisfied; the paper's fills are evaluated in its holes."""
+    from helpers import run_study
+
+    _file(tmp_path, BRACKET, "bracket.toml")
+    text = ('structure_file = "bracket.toml"\nmaterials = ["tungsten_carbide"]\nsteps = 2\nstarts = 1\n'
+            "time_domain = false\n")
+    _, record = run_study(text, tmp_path, capsys)
+    problem, optimum = record["problem"], record["optimum"]
+    assert problem["holes"] == 2 and problem["hole_diameter_m"] == pytest.approx(6e-3)
+    assert record["all_constraints_satisfied"] and optimum["particle_mass_kg"] <= problem["mass_budget_kg"] * (1 + 1e-9)
+    assert 80.0 < optimum["frequency_hz_linear"][0] < 106.0
+    assert record["config"]["structure_file"].endswith("bracket.toml") and len(record["paper_configurations"]) == 9

@@ -129,6 +129,24 @@ class BeamSpace(AbstractDesignSpace):
     bands: tuple
     granular: tuple = ()
     mass_smoothing: float = 0.01
+    # a beam of your own (``beam_space(host=)``), as hashable values; empty: the paper's steel beam
+    host_material: tuple = ()  # (density kg/m³, Young's modulus Pa, Poisson ratio)
+    host_damping: tuple = ()  # structural damping ratios per mode
+    boundary: str = "free-free"
+    theory: str = "euler-bernoulli"
+    host_holes: tuple = ()  # ((offset m, lateral m), ...): where its holes are
+    setup_points: tuple = ()  # (excitation m, (measurement m, ...))
+
+    def _host(self):
+        """(material, damping, setup) of the beam: the paper's or your own."""
+        if not self.host_material:
+            return STEEL, EMPTY_BEAM_DAMPING, BEAM_SETUP
+        from pdjax.bed.material import Material
+        from pdjax.structures.base import TestSetup
+
+        force, points = self.setup_points
+        return (Material(*self.host_material, name="host"), self.host_damping,
+                TestSetup(jnp.asarray(force), jnp.asarray(points)))
 
     design_class = BeamDesign
     physical_class = BeamPhysical
@@ -206,7 +224,9 @@ class BeamSpace(AbstractDesignSpace):
         holes = tuple(Hole(self.hole_diameter, self.length, physical.fill_start[i], physical.fill_end[i],
                            physical.offset[i], physical.lateral[i]) for i in range(self.holes))
         section = Section(self.width, self.height, holes, min_wall=self.min_wall)
-        beam = Beam(self.length, section, STEEL, self.modulus_scale, damping=EMPTY_BEAM_DAMPING)
+        material, damping, _ = self._host()
+        beam = Beam(self.length, section, material, self.modulus_scale, damping=damping, boundary=self.boundary,
+                    theory=self.theory)
         beds = tuple(ParticleBed(material, physical.diameter, physical.packing[i]) for i in range(self.holes))
         return beam, beds
 
@@ -214,7 +234,7 @@ class BeamSpace(AbstractDesignSpace):
         """The calibrated ``ModalSystem`` of a physical design (the contact closure of
         ``calibration.load()``, or the space's granular closure)."""
         beam, beds = self.build(physical, material)
-        return modal_system(beam, beds, num_modes=self.num_modes, setup=BEAM_SETUP,
+        return modal_system(beam, beds, num_modes=self.num_modes, setup=self._host()[2],
                             spheres_per_hole=self.spheres_per_hole, shear_nodes=self.shear_nodes,
                             **self.closure_kwargs())
 
@@ -237,23 +257,36 @@ class BeamSpace(AbstractDesignSpace):
     def paper_physical(self, diameter_mm, packing):
         """One of the paper's tested configurations (Table 4): every hole filled over its
         full length with ``diameter_mm`` particles at ``packing``, the holes at lateral
-        −12.5, 0, 12.5 mm on the mid-plane."""
+        −12.5, 0, 12.5 mm on the mid-plane (a beam of your own: where its holes are)."""
         n = self.holes
         lateral = (jnp.arange(n) - 0.5 * (n - 1)) * 12.5e-3
+        offset = jnp.zeros(n)
+        if self.host_holes:
+            offset, lateral = (jnp.asarray(v) for v in zip(*self.host_holes))
         return BeamPhysical(jnp.asarray(diameter_mm * 1e-3), jnp.full(n, packing), jnp.zeros(n),
-                            jnp.full(n, self.length), jnp.zeros(n), lateral, jnp.asarray(1.0))
+                            jnp.full(n, self.length), offset, lateral, jnp.asarray(1.0))
 
 
 def beam_space(holes=3, hole_diameter=6e-3, mass_budget_fraction=0.15, diameter_range=(0.1e-3, 0.5e-3),
                packing_min=0.5, min_fill_length=0.05, max_offset=None, num_modes=None, spheres_per_hole=None,
-               shear_nodes=24, resolution_hz=None, measurement=0, closure="contact", force_rms=None):
+               shear_nodes=24, resolution_hz=None, measurement=0, closure="contact", force_rms=None, host=None,
+               setup=None):
     """The paper's steel beam (500 × 50 × 15 mm, calibrated modulus) with ``holes`` holes of
     ``hole_diameter`` to be designed; model settings default to ``calibration.SETTINGS``;
-    ``closure`` and ``force_rms`` (N RMS) as ``space.closure_settings``.
+    ``closure`` and ``force_rms`` (N RMS) as ``space.closure_settings``. With ``host`` (a
+    ``Beam`` of your own, e.g. a structure file's, and its test points ``setup``), that beam's
+    length, section, material, modulus, boundary, theory and damping instead, its holes (one
+    diameter) to be designed.
 
     Raises ``PdjaxInputError`` naming the parameter when the design box is empty.
     """
-    ref = paper_beam()
+    ref = paper_beam() if host is None else host
+    if host is not None:
+        diameters = {float(h.diameter) for h in host.holes()}
+        if len(diameters) != 1:
+            raise PdjaxInputError(f"the beam's holes have diameters {sorted(diameters)} m: a design study needs "
+                                  "one diameter for every hole")
+        holes, hole_diameter = len(host.holes()), diameters.pop()
     length, width, height = float(ref.length), float(ref.section.width), float(ref.section.height)
     min_wall = 0.5e-3
     s = dict(SETTINGS)
@@ -280,16 +313,24 @@ def beam_space(holes=3, hole_diameter=6e-3, mass_budget_fraction=0.15, diameter_
         raise PdjaxInputError(f"max_offset = {max_offset:g} m is outside the allowed range [0, {offset_limit:.4g}] m")
     solid = Section(width, height, ())
     holes_area = holes * math.pi * radius**2
-    structure_mass = float(STEEL.density) * (float(solid.area) - holes_area) * length
+    material = STEEL if host is None else host.material
+    structure_mass = float(material.density) * (float(solid.area) - holes_area) * length
+    kind = {} if host is None else {"boundary": host.boundary, "theory": host.theory}
     empty = Beam(length, Section(width, height, tuple(
         Hole(hole_diameter, length, lateral=(k - 0.5 * (holes - 1)) * (hole_diameter + min_wall + 1e-6))
-        for k in range(holes)), min_wall), STEEL, ref.modulus_scale)
-    bands = mode_bands(modal_system(empty, None, num_modes=num_modes, setup=BEAM_SETUP).elastic_frequencies_hz(5))
+        for k in range(holes)), min_wall), material, ref.modulus_scale, **kind)
+    setup = BEAM_SETUP if setup is None else setup
+    bands = mode_bands(modal_system(empty, None, num_modes=num_modes, setup=setup).elastic_frequencies_hz(5))
+    own = {} if host is None else {
+        "host_material": tuple(float(v) for v in (material.density, material.youngs_modulus, material.poisson_ratio)),
+        "host_damping": tuple(float(v) for v in np.asarray(host.damping)), "boundary": host.boundary,
+        "theory": host.theory, "host_holes": tuple((float(h.offset), float(h.lateral)) for h in host.holes()),
+        "setup_points": (float(setup.excitation), tuple(float(v) for v in np.asarray(setup.measurement)))}
     space = BeamSpace(length, width, height, min_wall, float(ref.modulus_scale), int(holes), float(hole_diameter),
                       (lo, hi), float(packing_min), float(min_fill_length), max_offset,
                       float(mass_budget_fraction) * structure_mass, structure_mass, num_modes, spheres,
                       int(shear_nodes), level, float(s["band_hz"]), resolution, iterations, int(measurement),
-                      (tuple(map(float, bands[0])), tuple(map(float, bands[1]))), granular)
+                      (tuple(map(float, bands[0])), tuple(map(float, bands[1]))), granular, **own)
     if space.free_width < 0:
         raise PdjaxInputError(f"holes = {holes} of {hole_diameter:g} m do not fit side by side in the "
                               f"{width:g} m section with {min_wall:g} m walls")
