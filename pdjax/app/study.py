@@ -3,8 +3,9 @@
 A study is a flat TOML table (``optimise/beam.toml``, ``optimise/plate.toml``: every key with
 its default); ``structure = "beam" | "plate"`` (default "beam") picks the design space, once
 (``STUDIES``); a beam study's ``structure_file`` (a ``pdjax.tasks.structure_file`` TOML,
-relative to the study's file) designs that beam instead of the paper's; everything else is common: the checked configuration (one line naming the
-key, the value and the allowed range on a bad one), the paper's configurations evaluated on
+relative to the study's file) designs that beam instead of the paper's; everything else is
+common: the checked configuration (one line naming the key, the value and the allowed range
+on a bad one), the paper's configurations evaluated on
 the same route and objective, the optimiser driver (``pdjax.tasks.design.run``: seeded starts
 per material, checkpoints, ``--resume``), the time-domain check of the optimum, and the
 outputs in ``--out``: ``result.json`` and ``result.csv`` (design, objective, every constraint
