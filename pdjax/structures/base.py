@@ -21,6 +21,7 @@ import abc
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from pdjax._validate import PdjaxInputError, check_range
@@ -117,6 +118,20 @@ class AbstractStructure(eqx.Module):
         given = jnp.atleast_1d(jnp.asarray(self.damping, jnp.float64))
         pad = jnp.full(max(count - given.shape[0], 0), given[-1])
         return jnp.concatenate([given, pad])[:count]
+
+
+def spread_points(coords, score, count, spacing):
+    """Indices of ``count`` candidate points (``coords``, (n, d) NumPy), taken in descending
+    ``score``, each at least ``spacing`` (Euclidean, ``coords``' unit) from those taken before:
+    test points off the modes' nodes and apart from each other."""
+    coords = np.asarray(coords, dtype=float).reshape(len(score), -1)
+    chosen = []
+    for i in np.argsort(-np.asarray(score)):
+        if all(np.linalg.norm(coords[i] - coords[j]) >= spacing for j in chosen):
+            chosen.append(int(i))
+            if len(chosen) == count:
+                break
+    return chosen
 
 
 def check_damping(damping, name="structural_damping"):

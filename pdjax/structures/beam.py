@@ -18,7 +18,14 @@ from scipy.optimize import brentq
 
 from pdjax._validate import PdjaxInputError, check_range, concrete
 from pdjax.bed.material import STEEL, Material
-from pdjax.structures.base import DEFAULT_STRUCTURAL_DAMPING, AbstractStructure, Modes, TestSetup, check_damping
+from pdjax.structures.base import (
+    DEFAULT_STRUCTURAL_DAMPING,
+    AbstractStructure,
+    Modes,
+    TestSetup,
+    check_damping,
+    spread_points,
+)
 
 #: The beam's boundary conditions, as (end at x = 0, end at x = L): a free end carries no
 #: moment and no shear force, a clamped one neither deflects nor turns, a pinned one does not
@@ -323,11 +330,7 @@ def _setup_fractions(ends, modes=5, points=3):
     at least 10 % of the length from the force and from each other."""
     grid = np.linspace(0.01, 0.99, 99)
     phi = np.asarray(bending_shapes(jnp.asarray(grid), 1.0, modes, ends)[0])
-    score = np.abs(phi).min(axis=0)
-    chosen = []
-    for _ in range(points + 1):
-        free = [i for i in np.argsort(-score) if all(abs(grid[i] - grid[j]) >= 0.1 - 1e-9 for j in chosen)]
-        chosen.append(free[0])
+    chosen = spread_points(grid, np.abs(phi).min(axis=0), points + 1, 0.1 - 1e-9)
     return float(grid[chosen[0]]), tuple(float(grid[i]) for i in chosen[1:])
 
 

@@ -58,7 +58,14 @@ from pdjax._smooth import safe_sqrt
 from pdjax._validate import PdjaxInputError, check_range, concrete
 from pdjax.bed.material import STEEL, Material
 from pdjax.bed.packing import fill_height
-from pdjax.structures.base import DEFAULT_STRUCTURAL_DAMPING, AbstractStructure, Modes, TestSetup, check_damping
+from pdjax.structures.base import (
+    DEFAULT_STRUCTURAL_DAMPING,
+    AbstractStructure,
+    Modes,
+    TestSetup,
+    check_damping,
+    spread_points,
+)
 from pdjax.structures.beam import bending_shapes
 
 #: Number of rigid-body modes of a free plate (translation and two rotations).
@@ -328,11 +335,8 @@ def _off_node_points(plate: Plate, modes=8, points=4, spacing=0.15):
     _, coefficients = _mode_coefficients(plate, modes)
     w = np.abs(np.asarray(_evaluate(plate, coefficients[:, plate.rigid_modes:], fx * plate.length,
                                     fy * plate.width)[0]))
-    score = (w / w.max(axis=1, keepdims=True)).min(axis=0)
-    chosen = []
-    for _ in range(points + 1):
-        chosen.append(next(i for i in np.argsort(-score)
-                           if all(math.hypot(fx[i] - fx[j], fy[i] - fy[j]) >= spacing for j in chosen)))
+    chosen = spread_points(np.stack([fx, fy], axis=1), (w / w.max(axis=1, keepdims=True)).min(axis=0), points + 1,
+                           spacing)
     xy = np.stack([fx[chosen] * float(plate.length), fy[chosen] * float(plate.width)], axis=1)
     return xy[0], xy[1:]
 
@@ -397,39 +401,40 @@ def stiffness_and_mass(plate: Plate):
     ends_x, ends_y = plate.ends
     ix = _integrals(0.0, a, a, n, q, ends_x)
     iy = _integrals(0.0, b, b, n, q, ends_y)
-    cross = jnp.kron(ix[2, 0], iy[2, 0].T)
-    K = plate.flexural_rigidity * (jnp.kron(ix[2, 2], iy[0, 0]) + jnp.kron(ix[0, 0], iy[2, 2])
-                                   + nu * (cross + cross.T) + 2.0 * (1.0 - nu) * jnp.kron(ix[1, 1], iy[1, 1]))
+    mindlin = plate.theory == "mindlin"
+    if not mindlin:  # (Mindlin's bending acts on the rotations: ``_mindlin``)
+        cross = jnp.kron(ix[2, 0], iy[2, 0].T)
+        K = plate.flexural_rigidity * (jnp.kron(ix[2, 2], iy[0, 0]) + jnp.kron(ix[0, 0], iy[2, 2])
+                                       + nu * (cross + cross.T) + 2.0 * (1.0 - nu) * jnp.kron(ix[1, 1], iy[1, 1]))
     M = rho * h * jnp.kron(ix[0, 0], iy[0, 0])
 
     def line(hole, mu, along_length, across_length, along_is_x):
         along_ends, across_ends = (ends_x, ends_y) if along_is_x else (ends_y, ends_x)
-        across = beam_basis(0.5 * across_length + hole.lateral, across_length, n, across_ends)[0]
-        point = jnp.outer(across, across)
+        values = beam_basis(0.5 * across_length + hole.lateral, across_length, n, across_ends)
+        point = jnp.outer(values[0], values[0])
         full = _integrals(0.0, hole.length, along_length, n, q, along_ends)
         fill = _integrals(hole.fill_start, hole.fill_end, along_length, n, q, along_ends)
         second_moment = math.pi * hole.radius**4 / 4.0 + math.pi * hole.radius**2 * hole.offset**2
         area = math.pi * hole.radius**2
         mass = -rho * area * full[0, 0] + mu * fill[0, 0]
-        stiff = -E * second_moment * full[2, 2]
         order = (lambda u, v: jnp.kron(u, v)) if along_is_x else (lambda u, v: jnp.kron(v, u))
-        values = beam_basis(0.5 * across_length + hole.lateral, across_length, n, across_ends)
+        if not mindlin:  # Kirchhoff's strip model: the bending stiffness along the hole's axis only
+            return order(-E * second_moment * full[2, 2], point), order(mass, point)
         at_line = {(p, q): jnp.outer(values[p], values[q]) for p, q in ((0, 0), (1, 1), (2, 2), (2, 0))}
-        bending = (-E * second_moment / (1.0 - nu**2), full, at_line) if along_is_x else (
-            -E * second_moment / (1.0 - nu**2), at_line, full)
-        return order(stiff, point), order(mass, point), bending
+        scale = -E * second_moment / (1.0 - nu**2)  # the bending energy the hole's material carried
+        return (scale, full, at_line) if along_is_x else (scale, at_line, full), order(mass, point)
 
     lines = []  # per hole the bending energy its material carried (Mindlin)
     for holes, masses, along_is_x in ((plate.holes_x, plate.line_mass_x, True), (plate.holes_y, plate.line_mass_y,
                                                                                  False)):
         for hole, mu in zip(holes, masses):
-            dK, dM, bending = line(hole, mu, a if along_is_x else b, b if along_is_x else a, along_is_x)
+            stiffness, dM = line(hole, mu, a if along_is_x else b, b if along_is_x else a, along_is_x)
             M = M + dM
-            if plate.theory == "mindlin":
-                lines.append(bending)
-            else:  # Kirchhoff's strip model: the bending stiffness along the hole's axis only
-                K = K + dK
-    if plate.theory == "mindlin":
+            if mindlin:
+                lines.append(stiffness)
+            else:
+                K = K + stiffness
+    if mindlin:
         K, M = _mindlin(plate, M, ix, iy, lines)
     return 0.5 * (K + K.T), 0.5 * (M + M.T)
 

@@ -29,6 +29,7 @@ import numpy as np
 from pdjax import io, paper, uff
 from pdjax._validate import PdjaxInputError, check_range
 from pdjax.bed.material import DIAMETER_RANGE
+from pdjax.model.bands import as_static
 from pdjax.tasks import calibration
 
 #: Keys of a ``[[case]]`` table.
@@ -121,8 +122,7 @@ def run(measured_path, cases_path, out, max_steps=40, tol=1e-7, progress=None):
     say = progress or (lambda text: None)
     sets = uff.read_frf(measured_path, "--measured")
     cases = read_cases(cases_path, sets)
-    bands = calibration.beam_bands(paper.paper_beam())
-    bands = tuple(tuple(float(x) for x in b[:MODES]) for b in bands)
+    bands = as_static(calibration.beam_bands(paper.paper_beam()))
     extracted = {key: measured_damping(frf, bands) for key, frf in cases}
     measured = {key: [float(z) for z in zeta] for key, (_, zeta) in extracted.items()}
     keys = tuple(measured)

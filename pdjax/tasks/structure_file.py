@@ -40,7 +40,7 @@ import math
 import equinox as eqx
 
 from pdjax import io
-from pdjax._validate import PdjaxInputError
+from pdjax._validate import PdjaxInputError, check_range
 from pdjax.bed.material import ALUMINIUM, DIAMETER_RANGE, PARTICLE_MATERIALS, STAINLESS_STEEL, STEEL, Material
 from pdjax.bed.packing import Hole, ParticleBed
 from pdjax.model.system import modal_system
@@ -113,11 +113,7 @@ def _number(path, table, key, lo, hi, unit, default=None, lo_open=False, prefix=
     value = table[key]
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise PdjaxInputError(f"{path}: {name} = {io.short(value)} must be a number ({unit or 'dimensionless'})")
-    value = float(value)
-    low, unit_s = (f"({lo:g}" if lo_open else f"[{lo:g}"), (f" {unit}" if unit else "")
-    if not math.isfinite(value) or value > hi or value < lo or (lo_open and value == lo):
-        raise PdjaxInputError(f"{path}: {name} = {value:g}{unit_s} is outside the allowed range {low}, {hi:g}]{unit_s}")
-    return value
+    return float(check_range(float(value), f"{path}: {name}", lo, hi, unit=unit, lo_open=lo_open))
 
 
 def _keys(path, table, allowed, name):

@@ -163,6 +163,7 @@ def test_damping_linear_route_json(capsys, tmp_path):
     import pandas as pd
 
     from pdjax import paper, uff
+    from pdjax.model.bands import as_static
     from pdjax.tasks import calibration, measured
 
     out_dir = tmp_path / "d"
@@ -185,7 +186,7 @@ def test_damping_linear_route_json(capsys, tmp_path):
     np.testing.assert_allclose(frf.accelerance_im_m_s2_per_n_point3, sets[2].accelerance.imag, rtol=1e-8,
                                atol=1e-9 * np.abs(sets[2].accelerance).max())
     bands = calibration.beam_bands(paper.paper_beam())
-    _, zeta = measured.measured_damping(sets[0], tuple(tuple(float(x) for x in b) for b in bands))
+    _, zeta = measured.measured_damping(sets[0], as_static(bands))
     np.testing.assert_allclose(zeta, table.zeta, rtol=1e-5)
     assert json.loads((out_dir / "provenance.json").read_text())["config_hash"] == data["config_hash"]
     code, out, _ = run(capsys, "damping", "--diameter-mm", "0.3", "--packing", "0.5", "--uncalibrated", "--json")
@@ -541,6 +542,7 @@ def test_damping_frf_route_writes_coherence_beside_each_frf(capsys, tmp_path):
     import pyuff
 
     from pdjax import paper, uff
+    from pdjax.model.bands import as_static
     from pdjax.tasks import calibration, measured
 
     out_dir = tmp_path / "frf"
@@ -555,5 +557,5 @@ def test_damping_frf_route_writes_coherence_beside_each_frf(capsys, tmp_path):
     assert np.all((coherence >= -1e-12) & (coherence <= 1 + 1e-9))
     bands = calibration.beam_bands(paper.paper_beam())
     _, zeta = measured.measured_damping(uff.read_frf(str(out_dir / "frf.uff"))[0],
-                                        tuple(tuple(float(x) for x in b) for b in bands))
+                                        as_static(bands))
     np.testing.assert_allclose(zeta, [m["zeta"] for m in data["modes"]], rtol=1e-4)
