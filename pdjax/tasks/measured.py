@@ -30,8 +30,11 @@ from pdjax import io, paper, uff
 from pdjax._validate import PdjaxInputError, check_range
 from pdjax.bed.material import DIAMETER_RANGE
 from pdjax.model.bands import as_static
+from pdjax.model.response import fit_bands
 from pdjax.tasks import calibration
 
+#: The predictions' half-power fits, compiled once per line count and bands (static).
+_fit_bands = jax.jit(fit_bands, static_argnums=2)
 #: Keys of a ``[[case]]`` table.
 CASE_KEYS = ("set", "name", "diameter_mm", "packing")
 MODES = 5
@@ -88,8 +91,6 @@ def measured_damping(frf: uff.FrfSet, bands):
     """(f Hz, ζ) of modes 1–5 of one measured set, by the predictions' half-power fit in
     ``bands`` (static (lo, hi)); ``PdjaxInputError`` naming the set and mode where the set
     does not cover a band or holds no resonance there."""
-    from pdjax.model.response import fit_bands
-
     f = frf.freqs_hz
     where = f"FRF set {frf.index} ({frf.name!r})"
     lo, hi = bands
@@ -97,7 +98,7 @@ def measured_damping(frf: uff.FrfSet, bands):
     if f[0] > lo[0] + step or f[-1] < hi[-1] - step:  # within a line of each end
         raise PdjaxInputError(f"{where}: its lines {f[0]:g}-{f[-1]:g} Hz do not cover modes 1-{MODES}' search "
                               f"bands, {lo[0]:.0f}-{hi[-1]:.0f} Hz")
-    freq, zeta = (np.asarray(a) for a in jax.jit(lambda x, h: fit_bands(x, h, bands))(f, frf.accelerance))
+    freq, zeta = (np.asarray(a) for a in _fit_bands(f, frf.accelerance, bands))
     bad = [k + 1 for k in range(MODES) if not (np.isfinite(zeta[k]) and zeta[k] > 0)]
     if bad:
         raise PdjaxInputError(f"{where}: mode {bad[0]} ({lo[bad[0] - 1]:.0f}-{hi[bad[0] - 1]:.0f} Hz) shows no "
