@@ -329,7 +329,8 @@ def _simulate(args):
         force = excitation.Impulse(args.amplitude, width=4.0 / args.sample_rate)  # resolved by the samples
     fs = args.sample_rate
     if not args.quiet:
-        print(f"simulating {args.duration} s of the paper's beam ({'empty' if bed is None else 'filled'}), "
+        what = f"the paper's {args.structure}" if args.specimen is None else f"your {args.specimen.kind}"
+        print(f"simulating {args.duration} s of {what} ({'empty' if bed is None else 'filled'}), "
               f"{kind} excitation ...", file=sys.stderr)
     max_steps = args.max_steps or default_max_steps(system, args.duration)
     r = simulate(system, force, args.duration, fs, max_steps=max_steps, progress=not args.quiet)
@@ -390,11 +391,10 @@ MAX_SAMPLES = 1 << 24
 def _check_simulate(args):
     """Every ``simulate`` option checked before any work: one line naming the option."""
     from pdjax import io
-    from pdjax._validate import PdjaxInputError, check_range
+    from pdjax._validate import check_range
     from pdjax.model.excitation import FORCE_RANGE
 
-    if args.structure != "beam":
-        raise PdjaxInputError(f"--structure = {args.structure!r}: only 'beam' is available for this command")
+    _check_structure(args.structure)
     io.writable_folder(args.out)
     check_range(args.amplitude, "--amplitude", *FORCE_RANGE, unit="N")
     check_range(args.sample_rate, "--sample-rate", 1e3, 1e6, unit="Hz")

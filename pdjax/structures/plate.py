@@ -1,5 +1,6 @@
-"""Kirchhoff plate with longitudinal holes: modes by Rayleigh–Ritz (paper Section 8), each
-edge free (the paper's test), clamped or simply supported.
+"""Plate with longitudinal holes, Kirchhoff (thin) or Mindlin (with transverse shear and rotary
+inertia): modes by Rayleigh–Ritz (paper Section 8), each edge free (the paper's test), clamped
+or simply supported.
 
 **Coordinates.** The plate occupies 0 ≤ x ≤ a (``length``), 0 ≤ y ≤ b (``width``), with
 thickness h; z is measured from the mid-plane. A hole's ``lateral`` position is measured
@@ -17,22 +18,28 @@ geometric conditions (w = 0 at a supported edge, and w_n = 0 at a clamped one). 
 of a rigid X and a rigid Y of total degree ≤ 1 have zero curvature: they are the plate's
 rigid-body modes (three for a free plate, ``rigid_modes``), the same number of eigenvalues
 being (numerically) zero. Rayleigh–Ritz frequencies are upper bounds that decrease as N grows.
+Mindlin's rotations have their own functions (``rotation_basis``: the X′_m, with a free
+edge's moment and twisting boundary-layer functions added).
 
-**Energies.** U = (D/2)∫∫[w_xx² + w_yy² + 2ν w_xx w_yy + 2(1−ν) w_xy²] dA with
-D = Eh³/(12(1−ν²)) and T = (ω²/2)∫∫ρh w² dA. Both are separable, so K and M are Kronecker
-products of 1-D Gauss–Legendre integrals of X^(p) X^(q) (p, q ≤ 2).
+**Energies.** Kirchhoff: U = (D/2)∫∫[w_xx² + w_yy² + 2ν w_xx w_yy + 2(1−ν) w_xy²] dA with
+D = Eh³/(12(1−ν²)) and T = (ω²/2)∫∫ρh w² dA; Mindlin: ``_mindlin_energy``. Both are
+separable, so K and M are Kronecker products of 1-D Gauss–Legendre integrals.
 
-**Holes: line-mass / line-stiffness strip model (an approximation).** A hole of radius R
-is not resolved across the plate: it is a line along its axis carrying
-  * a removed mass ρπR² per length, T_hole = −(ω²/2) ρπR² ∫ w² ds, and
-  * a removed bending stiffness for curvature along its axis only, with the hole's second
+**Holes: line models (an approximation).** A hole of radius R is not resolved across the
+plate: it is a line along its axis carrying what its material carried, removed:
+  * Kirchhoff (the strip model): the mass ρπR² per length, T_hole = −(ω²/2) ρπR² ∫ w² ds,
+    and the bending stiffness for curvature along its axis only, with the hole's second
     moment about the plate's mid-plane I_h = πR⁴/4 + πR²·offset²:
     U_hole = −(E/2) I_h ∫ w_ss² ds (s = x for x-holes, y for y-holes; beam-like, E rather
-    than E/(1−ν²), no twisting or transverse-curvature loss).
-Where an x-hole crosses a y-hole the shared volume (16R³/3 each, 16 crossings in the
-paper's plate: 0.2 % of its mass) is removed twice. The model is accurate when the holes
-are small and far apart compared with the modal wavelengths (6 mm holes at 60 mm pitch
-versus ≥ 100 mm half-wavelengths for the first modes).
+    than E/(1−ν²), no twisting or transverse-curvature loss);
+  * Mindlin: the mass, the bending energy in every curvature (E I_h/(1 − ν²) on Mindlin's
+    bending form), the shear stiffness κGπR² (the drilled section's shear area, as in the
+    Timoshenko beam) and the rotary inertia ρI_h.
+Where an x-hole crosses a y-hole the volume they share (16R³/3 for equal radii at one depth,
+``crossings``; 16 crossings in the paper's plate, 0.2 % of its mass) is put back once. The
+model is accurate when the holes are small and far apart compared with the modal wavelengths
+(6 mm holes at 60 mm pitch versus ≥ 100 mm half-wavelengths for the first modes); it leaves
+out a hole's compliance across its axis, in series with the plate's (docs/MODEL.md §20).
 
 **Particles** are an added line mass (kg/m) on each hole over its fill extent, without
 stiffness.
@@ -114,16 +121,6 @@ def _gauss_nodes(start, end, order):
     xi, wi = np.polynomial.legendre.leggauss(order)
     half = 0.5 * (end - start)
     return start + half * (jnp.asarray(xi) + 1.0), half * jnp.asarray(wi)
-
-
-def _integrals(start, end, length, count, order, ends=("free", "free")):
-    """1-D matrices ∫ X_i^(p) X_j^(q) dx over [start, end] ⊂ [0, length] (``beam_basis`` of ``ends``).
-
-    **Returns** a dict keyed by (p, q) ∈ {(0,0), (1,1), (2,2), (2,0)}, each (count, count).
-    """
-    x, w = _gauss_nodes(start, end, order)
-    d = beam_basis(x, length, count, ends)
-    return {(p, q): (d[p] * w) @ d[q].T for p, q in ((0, 0), (1, 1), (2, 2), (2, 0))}
 
 
 class Plate(AbstractStructure):
@@ -234,10 +231,12 @@ class Plate(AbstractStructure):
 
     @property
     def empty_mass(self):
-        """Mass without particles in the strip model: solid plate − ρπR²·length per hole, kg."""
+        """Mass without particles: solid plate − ρπR²·length per hole + ρ × each crossing's
+        shared volume (``crossings``), kg."""
         rho = self.material.density
         holes = sum(rho * math.pi * h.radius**2 * h.length for h in self.holes_x + self.holes_y)
-        return rho * self.length * self.width * self.thickness - holes
+        shared = sum(rho * volume for _, volume in crossings(self))
+        return rho * self.length * self.width * self.thickness - holes + shared
 
     def holes(self):
         return self.holes_x + self.holes_y
@@ -341,101 +340,169 @@ def _off_node_points(plate: Plate, modes=8, points=4, spacing=0.15):
     return xy[0], xy[1:]
 
 
-def _rotation_indices(plate: Plate):
-    """Basis indices m·N + n of the Mindlin rotations: ψ_x on X′_m Y_n, ψ_y on X_m Y′_n, without
-    the functions a constant X_m (Y_n) turns into zero."""
-    n = plate.basis_size
-    (ends_x, ends_y), keep = plate.ends, lambda ends: [k for k in range(n) if not (k == 0 and ends == ("free", "free"))]
-    return (np.array([m * n + k for m in keep(ends_x) for k in range(n)]),
-            np.array([m * n + k for m in range(n) for k in keep(ends_y)]))
+def rotation_basis(x, length, count, ends, layer):
+    """The 1-D functions of Mindlin's rotations on [0, length], and their derivatives.
+
+    Along its own coordinate a rotation is *normal* (ψ_x in x): the slopes X′_m of
+    ``beam_basis`` (without the constant's zero slope) and, at each free end, a parabola that
+    vanishes with zero slope at the other end ((1 − s)² for x = 0, s² for x = L, s = x/L). A
+    moment-free edge needs ψ_x,x = −ν ψ_y,y ≠ 0 there, which every X′_m forbids (X″_m = 0 at a
+    free end). Across it a rotation is *tangential* (ψ_y in x): the X_m and, at each free end,
+    the twisting boundary layer e^(−d/ℓ) of Mindlin's free edge (d the distance from the end,
+    ℓ = ``layer``, times (1 − d/L) where the other end holds the rotation). Without these the
+    free plate's frequencies are up to 0.9 % high at N = 16; with them at most 0.1 %.
+    **Returns** ``(normal, d normal, tangential, d tangential)``, each (functions, *x.shape).
+    """
+    x = jnp.asarray(x, jnp.float64)
+    w, dw, ddw = beam_basis(x, length, count, ends)
+    skip = 1 if tuple(ends) == ("free", "free") else 0  # X_0 = 1 has no slope
+    s = x / length
+    normal, d_normal, tangential, d_tangential = [dw[skip:]], [ddw[skip:]], [w], [dw]
+    for end, free in enumerate(e == "free" for e in ends):
+        if not free:
+            continue
+        d, sign = (s, 1.0) if end == 0 else (1.0 - s, -1.0)  # the distance from this end / L, and L·∂d/∂x
+        held = float(ends[1 - end] != "free")  # the other end holds the tangential rotation: vanish there
+        decay, hold = jnp.exp(-d * length / layer), 1.0 - held * d
+        normal.append((1.0 - d)[None] ** 2)
+        d_normal.append((-2.0 * sign * (1.0 - d) / length)[None])
+        tangential.append((decay * hold)[None])
+        d_tangential.append((sign * decay * (-hold / layer - held / length))[None])
+    return tuple(jnp.concatenate(v) for v in (normal, d_normal, tangential, d_tangential))
 
 
-def _bending(ix, iy, nu):
-    """Mindlin's bending energy form on (ψ_x, ψ_y) = (Σ b X′_mY_n, Σ c X_mY′_n) from 1-D matrices
-    ``ix``, ``iy`` ({(p, q): ∫X^(p)X^(q)}): the (b, b), (c, c) and (b, c) blocks of
-    ∫[ψ_x,x² + ψ_y,y² + 2ν ψ_x,x ψ_y,y + (1−ν)/2 (ψ_x,y + ψ_y,x)²] (each (N², N²))."""
-    twist = 0.5 * (1.0 - nu) * jnp.kron(ix[1, 1], iy[1, 1])
-    return (jnp.kron(ix[2, 2], iy[0, 0]) + twist, jnp.kron(ix[0, 0], iy[2, 2]) + twist,
-            nu * jnp.kron(ix[2, 0], iy[2, 0].T) + twist)
+def _rotation_counts(count, ends):
+    """Numbers of normal and tangential functions of ``rotation_basis``."""
+    free = sum(e == "free" for e in ends)
+    return count - (tuple(ends) == ("free", "free")) + free, count + free
 
 
-def _mindlin(plate: Plate, M, ix, iy, lines):
-    """Mindlin's K and M on (a, b, c): w = Σ a X_mY_n, ψ_x = Σ b X′_mY_n, ψ_y = Σ c X_mY′_n.
+def _family(x, plate: Plate, count, ends, length):
+    """The deflection's and the rotations' 1-D functions at ``x``: a dict of (functions, *x.shape)."""
+    w, dw, ddw = beam_basis(x, length, count, ends)
+    layer = plate.thickness / math.sqrt(12.0 * SHEAR_COEFFICIENT)
+    n, dn, t, dt = rotation_basis(x, length, count, ends, layer)
+    return {"w": w, "dw": dw, "ddw": ddw, "n": n, "dn": dn, "t": t, "dt": dt}
 
-    U = (D/2)∫[ψ_x,x² + ψ_y,y² + 2ν ψ_x,x ψ_y,y + (1−ν)/2 (ψ_x,y + ψ_y,x)²] + (κGh/2)∫[(w_x −
-    ψ_x)² + (w_y − ψ_y)²], T = (ω²/2)∫[ρh w² + ρh³/12 (ψ_x² + ψ_y²)]: w_x and ψ_x share the
-    functions X′_mY_n, so the shear terms are (a − b) and (a − c) on one Gram matrix each, and
-    a = b = c is Kirchhoff's energy. ``M`` is the mass on w (holes and particles included);
-    ``lines`` (scale, ix, iy) per hole: the bending energy its material carried, removed
-    (``_bending`` on the hole's line, scale −E I_h/(1 − ν²))."""
-    mat, h = plate.material, plate.thickness
-    nu = mat.poisson_ratio
-    shear = SHEAR_COEFFICIENT * mat.youngs_modulus / (2.0 * (1.0 + nu)) * h
-    bx, cy = _rotation_indices(plate)
-    hx, hy = jnp.kron(ix[1, 1], iy[0, 0]), jnp.kron(ix[0, 0], iy[1, 1])
-    k_bb, k_cc, k_bc = (plate.flexural_rigidity * k for k in _bending(ix, iy, nu))
-    for scale, jx, jy in lines:
-        k_bb, k_cc, k_bc = (k + scale * dk for k, dk in zip((k_bb, k_cc, k_bc), _bending(jx, jy, nu)))
-    k_bb, k_cc = k_bb + shear * hx, k_cc + shear * hy
-    rot = mat.density * h**3 / 12.0
-    blocks_k = [[shear * (hx + hy), -shear * hx[:, bx], -shear * hy[:, cy]],
-                [-shear * hx[bx], k_bb[np.ix_(bx, bx)], k_bc[np.ix_(bx, cy)]],
-                [-shear * hy[cy], k_bc[np.ix_(bx, cy)].T, k_cc[np.ix_(cy, cy)]]]
-    zero = jnp.zeros
-    blocks_m = [[M, zero((M.shape[0], bx.size)), zero((M.shape[0], cy.size))],
-                [zero((bx.size, M.shape[0])), rot * hx[np.ix_(bx, bx)], zero((bx.size, cy.size))],
-                [zero((cy.size, M.shape[0])), zero((cy.size, bx.size)), rot * hy[np.ix_(cy, cy)]]]
-    return jnp.block(blocks_k), jnp.block(blocks_m)
+
+def _grams(values, weights=None):
+    """G(u, v) = Σ values[u]·weights·values[v]ᵀ: a 1-D integral over quadrature nodes, or (no
+    weights) the outer product of the functions' values at one point."""
+    cache = {}
+
+    def gram(u, v):
+        if (u, v) not in cache:
+            cache[u, v] = (jnp.outer(values[u], values[v]) if weights is None else
+                           (values[u] * weights) @ values[v].T)
+        return cache[u, v]
+
+    return gram
+
+
+def _mindlin_energy(gx, gy, rigidity, shear, rotary, mass):
+    """Mindlin's K and M over one region from its 1-D Gram maps ``gx``, ``gy`` (``_grams``).
+
+    Unknowns (a, b, c): w = Σ a w_m(x) w_n(y), ψ_x = Σ b n_k(x) t_l(y), ψ_y = Σ c t_k(x) n_l(y)
+    (``rotation_basis``). U = (D/2)∫[ψ_x,x² + ψ_y,y² + 2ν ψ_x,x ψ_y,y + (1−ν)/2 (ψ_x,y + ψ_y,x)²]
+    + (κGh/2)∫[(w_x − ψ_x)² + (w_y − ψ_y)²], T = (ω²/2)∫[ρh w² + ρh³/12 (ψ_x² + ψ_y²)], with
+    ``rigidity`` (D, ν), ``shear`` κGh, ``rotary`` ρh³/12 and ``mass`` ρh per area.
+    """
+    k = jnp.kron
+    d, nu = rigidity
+    twist = 0.5 * (1.0 - nu) * d
+    k_aa = shear * (k(gx("dw", "dw"), gy("w", "w")) + k(gx("w", "w"), gy("dw", "dw")))
+    k_ab = -shear * k(gx("dw", "n"), gy("w", "t"))
+    k_ac = -shear * k(gx("w", "t"), gy("dw", "n"))
+    k_bb = d * k(gx("dn", "dn"), gy("t", "t")) + twist * k(gx("n", "n"), gy("dt", "dt")) + shear * k(gx("n", "n"),
+                                                                                                      gy("t", "t"))
+    k_cc = d * k(gx("t", "t"), gy("dn", "dn")) + twist * k(gx("dt", "dt"), gy("n", "n")) + shear * k(gx("t", "t"),
+                                                                                                      gy("n", "n"))
+    k_bc = d * nu * k(gx("dn", "t"), gy("t", "dn")) + twist * k(gx("n", "dt"), gy("dt", "n"))
+    m_aa, m_bb, m_cc = mass * k(gx("w", "w"), gy("w", "w")), rotary * k(gx("n", "n"), gy("t", "t")), rotary * k(
+        gx("t", "t"), gy("n", "n"))
+    z = jnp.zeros
+    (na, nb, nc) = (m.shape[0] for m in (m_aa, m_bb, m_cc))
+    stiffness = jnp.block([[k_aa, k_ab, k_ac], [k_ab.T, k_bb, k_bc], [k_ac.T, k_bc.T, k_cc]])
+    inertia = jnp.block([[m_aa, z((na, nb)), z((na, nc))], [z((nb, na)), m_bb, z((nb, nc))],
+                         [z((nc, na)), z((nc, nb)), m_cc]])
+    return stiffness, inertia
+
+
+def crossings(plate: Plate):
+    """Where an x-hole and a y-hole cross at the same depth: ((x, y) m, shared volume m³) per
+    crossing — the two cylinders' common volume, 16R³/3 for equal radii, less where a hole
+    ends within it. The strip model removes it with both holes; this puts it back once."""
+    out = []
+    for hx in plate.holes_x:
+        for hy in plate.holes_y:
+            apart = concrete(jnp.abs(hx.offset - hy.offset) >= hx.radius + hy.radius)
+            if apart is not None and bool(apart):
+                continue
+            volume = _shared_volume(hx, hy, plate, 2.0 * jnp.minimum(hx.radius, hy.radius), (0.0, hx.length),
+                                    (0.0, hy.length))
+            out.append(((0.5 * plate.length + hy.lateral, 0.5 * plate.width + hx.lateral), volume))
+    return out
 
 
 def stiffness_and_mass(plate: Plate):
     """Ritz stiffness K (N/m) and mass M (kg) matrices.
 
     Kirchhoff, (N², N²): index m·N + n is the function X_m(x)Y_n(y); w = Σ c X_mY_n,
-    U = ½cᵀKc, T = ½ω²cᵀMc. Mindlin: on (w, ψ_x, ψ_y)'s coefficients (``_mindlin``).
+    U = ½cᵀKc, T = ½ω²cᵀMc. Mindlin: on (w, ψ_x, ψ_y)'s coefficients (``_mindlin_energy``),
+    each hole removing on its line what its material carried — mass ρπR², bending E I_h/(1 − ν²)
+    in every curvature, shear κGπR² (the drilled section's shear area, as in the Timoshenko
+    beam) and rotary inertia ρI_h. Both theories put back the volume crossing holes share.
     """
     n, q = plate.basis_size, plate.quadrature_order
     a, b, h = plate.length, plate.width, plate.thickness
     mat = plate.material
     nu, rho, E = mat.poisson_ratio, mat.density, mat.youngs_modulus
     ends_x, ends_y = plate.ends
-    ix = _integrals(0.0, a, a, n, q, ends_x)
-    iy = _integrals(0.0, b, b, n, q, ends_y)
     mindlin = plate.theory == "mindlin"
-    if not mindlin:  # (Mindlin's bending acts on the rotations: ``_mindlin``)
-        cross = jnp.kron(ix[2, 0], iy[2, 0].T)
-        K = plate.flexural_rigidity * (jnp.kron(ix[2, 2], iy[0, 0]) + jnp.kron(ix[0, 0], iy[2, 2])
-                                       + nu * (cross + cross.T) + 2.0 * (1.0 - nu) * jnp.kron(ix[1, 1], iy[1, 1]))
-    M = rho * h * jnp.kron(ix[0, 0], iy[0, 0])
 
-    def line(hole, mu, along_length, across_length, along_is_x):
-        along_ends, across_ends = (ends_x, ends_y) if along_is_x else (ends_y, ends_x)
-        values = beam_basis(0.5 * across_length + hole.lateral, across_length, n, across_ends)
-        point = jnp.outer(values[0], values[0])
-        full = _integrals(0.0, hole.length, along_length, n, q, along_ends)
-        fill = _integrals(hole.fill_start, hole.fill_end, along_length, n, q, along_ends)
-        second_moment = math.pi * hole.radius**4 / 4.0 + math.pi * hole.radius**2 * hole.offset**2
-        area = math.pi * hole.radius**2
-        mass = -rho * area * full[0, 0] + mu * fill[0, 0]
-        order = (lambda u, v: jnp.kron(u, v)) if along_is_x else (lambda u, v: jnp.kron(v, u))
-        if not mindlin:  # Kirchhoff's strip model: the bending stiffness along the hole's axis only
-            return order(-E * second_moment * full[2, 2], point), order(mass, point)
-        at_line = {(p, q): jnp.outer(values[p], values[q]) for p, q in ((0, 0), (1, 1), (2, 2), (2, 0))}
-        scale = -E * second_moment / (1.0 - nu**2)  # the bending energy the hole's material carried
-        return (scale, full, at_line) if along_is_x else (scale, at_line, full), order(mass, point)
+    def grams(start, end, length, ends):  # over [start, end] ⊂ [0, length]
+        x, w = _gauss_nodes(start, end, q)
+        return _grams(_family(x, plate, n, ends, length), w)
 
-    lines = []  # per hole the bending energy its material carried (Mindlin)
+    def at(position, length, ends):
+        return _grams(jax.tree.map(lambda v: v[..., 0], _family(jnp.reshape(position, (1,)), plate, n, ends, length)))
+
+    gx, gy = grams(0.0, a, a, ends_x), grams(0.0, b, b, ends_y)
+    if mindlin:
+        shear_modulus = SHEAR_COEFFICIENT * E / (2.0 * (1.0 + nu))
+        K, M = _mindlin_energy(gx, gy, (plate.flexural_rigidity, nu), shear_modulus * h, rho * h**3 / 12.0, rho * h)
+    else:
+        cross = jnp.kron(gx("ddw", "w"), gy("ddw", "w").T)
+        K = plate.flexural_rigidity * (jnp.kron(gx("ddw", "ddw"), gy("w", "w")) + jnp.kron(gx("w", "w"), gy(
+            "ddw", "ddw")) + nu * (cross + cross.T) + 2.0 * (1.0 - nu) * jnp.kron(gx("dw", "dw"), gy("dw", "dw")))
+        M = rho * h * jnp.kron(gx("w", "w"), gy("w", "w"))
+    na = n * n
+
+    def on_w(matrix):  # an (N², N²) mass on the deflection's coefficients
+        return M.at[:na, :na].add(matrix)
+
     for holes, masses, along_is_x in ((plate.holes_x, plate.line_mass_x, True), (plate.holes_y, plate.line_mass_y,
                                                                                  False)):
+        along_ends, across_ends = (ends_x, ends_y) if along_is_x else (ends_y, ends_x)
+        along_length, across_length = (a, b) if along_is_x else (b, a)
         for hole, mu in zip(holes, masses):
-            stiffness, dM = line(hole, mu, a if along_is_x else b, b if along_is_x else a, along_is_x)
-            M = M + dM
+            point = at(0.5 * across_length + hole.lateral, across_length, across_ends)
+            full = grams(0.0, hole.length, along_length, along_ends)
+            fill = grams(hole.fill_start, hole.fill_end, along_length, along_ends)
+            order = (lambda u, v: jnp.kron(u, v)) if along_is_x else (lambda u, v: jnp.kron(v, u))
+            second_moment = math.pi * hole.radius**4 / 4.0 + math.pi * hole.radius**2 * hole.offset**2
+            area = math.pi * hole.radius**2
+            M = on_w(order(mu * fill("w", "w"), point("w", "w")))  # the particles (line_mass)
             if mindlin:
-                lines.append(stiffness)
-            else:
-                K = K + stiffness
-    if mindlin:
-        K, M = _mindlin(plate, M, ix, iy, lines)
+                lx, ly = (full, point) if along_is_x else (point, full)
+                dK, dM = _mindlin_energy(lx, ly, (-E * second_moment / (1.0 - nu**2), nu), -shear_modulus * area,
+                                         -rho * second_moment, -rho * area)
+                K, M = K + dK, M + dM
+            else:  # Kirchhoff's strip model: the bending stiffness along the hole's axis only
+                K = K + order(-E * second_moment * full("ddw", "ddw"), point("w", "w"))
+                M = on_w(order(-rho * area * full("w", "w"), point("w", "w")))
+    for (xc, yc), volume in crossings(plate):
+        M = on_w(rho * volume * jnp.kron(at(xc, a, ends_x)("w", "w"), at(yc, b, ends_y)("w", "w")))
     return 0.5 * (K + K.T), 0.5 * (M + M.T)
 
 
@@ -507,26 +574,31 @@ def evaluate_slopes(plate: Plate, coefficients, x, y):
 
 
 def _fields(plate: Plate, coefficients, x, y, orders):
-    """Σ c_mn X_m^(p)(x) Y_n^(q)(y) for each derivative order (p, q) in ``orders``."""
+    """Σ c_mn X_m^(p)(x) Y_n^(q)(y) for each derivative order (p, q) in ``orders``; for a Mindlin
+    plate the slopes and curvatures are those of its rotations (ψ_x, ψ_y)."""
     n = plate.basis_size
     x, y = jnp.broadcast_arrays(jnp.asarray(x, jnp.float64), jnp.asarray(y, jnp.float64))
     ends_x, ends_y = plate.ends
-    bx = beam_basis(x, plate.length, n, ends_x)
-    by = beam_basis(y, plate.width, n, ends_y)
     c = jnp.asarray(coefficients)
     vector = c.ndim == 1
     c = c.reshape(c.shape[0], -1)
-    if plate.theory == "mindlin":  # w on a; its slopes and curvatures are the rotations' (ψ_x, ψ_y)
-        rx, ry = _rotation_indices(plate)
-        a, b = c[:n * n], jnp.zeros_like(c[:n * n]).at[rx].set(c[n * n:n * n + rx.size])
-        cc = jnp.zeros_like(c[:n * n]).at[ry].set(c[n * n + rx.size:])
-        fields = {(0, 0): (a, 0, 0), (1, 0): (b, 1, 0), (0, 1): (cc, 0, 1), (2, 0): (b, 2, 0), (0, 2): (cc, 0, 2),
-                  (1, 1): (0.5 * (b + cc), 1, 1)}
-        out = tuple(jnp.einsum("mnk,m...,n...->k...", f.reshape(n, n, -1), bx[p], by[q])
-                    for f, p, q in (fields[o] for o in orders))
+
+    def field(coefficient, fx, fy):
+        return jnp.einsum("mnk,m...,n...->k...", coefficient.reshape(fx.shape[0], fy.shape[0], -1), fx, fy)
+
+    if plate.theory == "mindlin":  # w on a; ψ_x on b, ψ_y on c (``_mindlin_energy``)
+        fx, fy = _family(x, plate, n, ends_x, plate.length), _family(y, plate, n, ends_y, plate.width)
+        nb = fx["n"].shape[0] * fy["t"].shape[0]
+        a, b, cc = c[:n * n], c[n * n:n * n + nb], c[n * n + nb:]
+        fields = {(0, 0): lambda: field(a, fx["w"], fy["w"]), (1, 0): lambda: field(b, fx["n"], fy["t"]),
+                  (0, 1): lambda: field(cc, fx["t"], fy["n"]), (2, 0): lambda: field(b, fx["dn"], fy["t"]),
+                  (0, 2): lambda: field(cc, fx["t"], fy["dn"]),
+                  (1, 1): lambda: 0.5 * (field(b, fx["n"], fy["dt"]) + field(cc, fx["dt"], fy["n"]))}
+        out = tuple(fields[o]() for o in orders)
     else:
-        c = c.reshape(n, n, -1)
-        out = tuple(jnp.einsum("mnk,m...,n...->k...", c, bx[p], by[q]) for p, q in orders)
+        bx = beam_basis(x, plate.length, n, ends_x)
+        by = beam_basis(y, plate.width, n, ends_y)
+        out = tuple(field(c, bx[p], by[q]) for p, q in orders)
     return tuple(o[0] for o in out) if vector else out
 
 
@@ -547,11 +619,28 @@ def mode_coefficients(plate: Plate, num_modes):
     _, mass = stiffness_and_mass(plate)
     select = jnp.eye(n * n)[:, jnp.array(plate.rigid_functions)]
     if plate.theory == "mindlin":  # a rigid motion turns the sections with it: ψ = ∇w
-        rx, ry = _rotation_indices(plate)
-        select = jnp.concatenate([select, select[rx], select[ry]])
+        select = jnp.concatenate([select, _rigid_rotations(plate)])
     lower = jnp.linalg.cholesky(select.T @ mass @ select)
     rigid = select @ jnp.linalg.inv(lower).T
     return jnp.concatenate([jnp.zeros(r), f[elastic]]), jnp.concatenate([rigid, c[:, elastic]], axis=1)
+
+
+def _rigid_rotations(plate: Plate):
+    """The (ψ_x, ψ_y) coefficients of ∇(X_mY_n) for each of ``rigid_functions`` (b, c layout of
+    ``_mindlin_energy``): ψ_x = X′_m Y_n, X′_m being normal function m − (1 if the x-ends are
+    free–free, whose X_0 = 1 has no slope) and Y_n tangential function n; ψ_y likewise."""
+    n = plate.basis_size
+    (ends_x, ends_y) = plate.ends
+    (nx_n, nx_t), (ny_n, ny_t) = _rotation_counts(n, ends_x), _rotation_counts(n, ends_y)
+    skip_x, skip_y = int(tuple(ends_x) == ("free", "free")), int(tuple(ends_y) == ("free", "free"))
+    rows = np.zeros((nx_n * ny_t + nx_t * ny_n, plate.rigid_modes))
+    for j, index in enumerate(plate.rigid_functions):
+        m, k = divmod(index, n)
+        if m >= skip_x:
+            rows[(m - skip_x) * ny_t + k, j] = 1.0
+        if k >= skip_y:
+            rows[nx_n * ny_t + m * ny_n + (k - skip_y), j] = 1.0
+    return jnp.asarray(rows)
 
 
 def _overlap(lo1, hi1, lo2, hi2):
@@ -572,15 +661,22 @@ def crossing_volume(hole_x, hole_y, plate: Plate, packing, order=16, packing_y=N
     radius = jnp.minimum(hole_x.radius, hole_y.radius)
     if packing_y is not None:
         packing = jnp.minimum(packing, packing_y)
-    height = fill_height(packing, radius)
+    return _shared_volume(hole_x, hole_y, plate, fill_height(packing, radius), (hole_x.fill_start, hole_x.fill_end),
+                          (hole_y.fill_start, hole_y.fill_end), order)
+
+
+def _shared_volume(hole_x, hole_y, plate: Plate, height, extent_x, extent_y, order=16):
+    """∫ L_x(z) L_y(z) dz over −R ≤ z ≤ height − R (R the smaller radius): the volume two crossing
+    cylinders share within the extents (start, end) along each (``crossing_volume``)."""
+    radius = jnp.minimum(hole_x.radius, hole_y.radius)
     xi, wi = np.polynomial.legendre.leggauss(order)
     half = 0.5 * height
     z = -radius + half * (jnp.asarray(xi) + 1.0)
     r = jnp.sqrt(jnp.maximum(radius**2 - z**2, 0.0))
     xc = 0.5 * plate.length + hole_y.lateral  # along the x-hole
     yc = 0.5 * plate.width + hole_x.lateral  # along the y-hole
-    lx = _overlap(xc - r, xc + r, hole_x.fill_start, hole_x.fill_end)
-    ly = _overlap(yc - r, yc + r, hole_y.fill_start, hole_y.fill_end)
+    lx = _overlap(xc - r, xc + r, *extent_x)
+    ly = _overlap(yc - r, yc + r, *extent_y)
     return jnp.sum(half * jnp.asarray(wi) * lx * ly)
 
 

@@ -189,11 +189,13 @@ def test_degenerate_pair_gradients_are_finite_and_equal():
 def test_hole_mass_is_the_line_mass(drilled):
     plate = paper_plate(basis_size=N_PAPER)
     _, M = _matrices(plate)
-    expected = RHO * SIDE * SIDE * H - 8 * RHO * math.pi * R**2 * SIDE
+    # eight holes, and 16 crossings of two equal cylinders, each sharing 16R³/3 (Steinmetz)
+    expected = RHO * (SIDE * SIDE * H - 8 * math.pi * R**2 * SIDE + 16 * 16 * R**3 / 3)
     assert float(M[0, 0]) == pytest.approx(expected, rel=1e-12)  # X_0Y_0 = 1: rigid translation
     assert float(plate.mass) == pytest.approx(expected, rel=1e-14)
-    removed = 1.0 - expected / (RHO * SIDE * SIDE * H)
-    assert removed == pytest.approx(0.058, abs=1e-3)  # "5.8 % of the volume" (crossings counted twice)
+    assert float(plate.mass) == pytest.approx(_fe_levels("plate")[-1]["mass_kg"], rel=1e-4)  # the meshed solid
+    # the paper's "5.8 % of the volume" counts the crossings twice
+    assert 1.0 - expected / (RHO * SIDE * SIDE * H) == pytest.approx(0.056, abs=1e-3)
 
 
 def test_holes_change_frequencies_by_a_few_percent(drilled):
@@ -252,6 +254,10 @@ def test_modes_are_mass_normalised_and_satisfy_the_energies():
         lw, _, lyy, _ = (np.asarray(a) for a in _evaluate(plate, c, 0.5 * SIDE + float(hole.lateral), xg))
         T -= RHO * area * np.sum(wg * lw**2, axis=1)
         U -= E * second * np.sum(wg * lyy**2, axis=1)
+    for hx in plate.holes_x:  # each crossing's shared volume, removed twice above, once in the plate
+        for hy in plate.holes_y:
+            lw = np.asarray(_evaluate(plate, c, 0.5 * SIDE + float(hy.lateral), 0.5 * SIDE + float(hx.lateral))[0])
+            T += RHO * 16 * R**3 / 3 * lw**2
     np.testing.assert_allclose(T, 1.0, rtol=1e-9)
     np.testing.assert_allclose(U, (2 * math.pi * f[3:9]) ** 2, rtol=1e-9)
 
@@ -333,12 +339,20 @@ def test_default_points_of_a_clamped_plate_see_every_mode():
     assert len({tuple(p) for p in np.round(points, 6)}) == 5
 
 
-def _fe_plate(name):
+def _fe_result(name):
     import json
     import pathlib
 
     path = pathlib.Path(__file__).resolve().parents[2] / "validation" / "fe" / "results" / f"{name}.json"
-    return np.array(json.loads(path.read_text())["elastic_hz"][:8])
+    return json.loads(path.read_text())
+
+
+def _fe_plate(name):
+    return np.array(_fe_result(name)["elastic_hz"][:8])
+
+
+def _fe_levels(name):
+    return _fe_result(name)["levels"]
 
 
 def test_the_kirchhoff_plate_against_the_solid_fe_model():
@@ -377,33 +391,60 @@ def test_mindlin_plate_is_the_exact_simply_supported_solution():
 
 
 def test_mindlin_tends_to_kirchhoff_for_a_thin_plate():
+    """A 1 mm free square plate (a/h = 300): Mindlin's frequencies within 0.3 % of Kirchhoff's on
+    the same beam functions, and below them — up to 0.17 % on the twisting modes, the Kirchhoff
+    basis's own excess (it forces w_xx = 0 at a free edge; Mindlin's rotations do not)."""
     thin = (0.3, 0.3, 1e-3, Material(RHO, E, NU))
-    f_m = np.asarray(_freqs(Plate(*thin, basis_size=8, theory="mindlin")))[3:9]
-    f_k = np.asarray(_freqs(Plate(*thin, basis_size=8)))[3:9]
-    np.testing.assert_allclose(f_m, f_k, rtol=1e-3)
+    f_m = np.asarray(_freqs(Plate(*thin, basis_size=8, theory="mindlin")))[3:11]
+    f_k = np.asarray(_freqs(Plate(*thin, basis_size=8)))[3:11]
+    np.testing.assert_allclose(f_m, f_k, rtol=3e-3)
     assert np.all(f_m <= f_k * (1 + 1e-9))
 
 
+def _mindlin_paper_plate(holes=True, basis_size=12):
+    base = paper_plate(basis_size=basis_size)
+    return Plate(base.length, base.width, base.thickness, Material(RHO, E, NU), *((base.holes_x, base.holes_y)
+                 if holes else ((), ())), basis_size=basis_size, theory="mindlin")
+
+
 def test_mindlin_plate_against_the_solid_fe_model():
-    """Mindlin's plate on 16 × 16 functions: the solid plate within 1 % of FE (modes 1–8; the free
-    edges' boundary layers converge slowly: 1.5 % at 10 × 10); drilled, the holes as lines of
-    removed bending energy, within 2 % (they stiffen the plate 0.5–1 % more than FE finds)."""
-    solid = Plate(SIDE, SIDE, H, Material(RHO, E, NU), basis_size=16, theory="mindlin")
-    np.testing.assert_allclose(np.asarray(_freqs(solid))[3:11], _fe_plate("plate_solid"), rtol=1e-2)
-    base = paper_plate(basis_size=16)
-    drilled = Plate(base.length, base.width, base.thickness, base.material, base.holes_x, base.holes_y, basis_size=16,
-                    theory="mindlin")
-    np.testing.assert_allclose(np.asarray(_freqs(drilled))[3:11], _fe_plate("plate"), rtol=2e-2)
+    """Mindlin's plate on 12 × 12 functions (a structure file's basis) against the converged 3-D
+    solid FE model, modes 1–8: the undrilled plate within 0.25 % (the free edges' moment and
+    boundary-layer functions of ``rotation_basis``; without them +0.9 … +1.3 %), the drilled one
+    within 1 % (+0.47 … +0.86 %: the holes as lines of what their material carried)."""
+    solid = np.asarray(_freqs(_mindlin_paper_plate(holes=False)))
+    np.testing.assert_allclose(solid[:3], 0.0, atol=1e-2)
+    np.testing.assert_allclose(solid[3:11], _fe_plate("plate_solid"), rtol=2.5e-3)
+    drilled = np.asarray(_freqs(_mindlin_paper_plate()))[3:11]
+    np.testing.assert_allclose(drilled, _fe_plate("plate"), rtol=1e-2)
+    assert np.all(drilled > _fe_plate("plate"))  # a Ritz model: an upper bound, the holes' series compliance missing
 
 
-@pytest.mark.xfail(strict=True, reason="the drilled Mindlin plate is 0.7-1.9 % above the solid FE model: the holes "
-                                       "as lines of removed bending energy miss their series compliance across the "
-                                       "axis; a resolved hole model is needed for 1 %")
-def test_the_drilled_plate_model_within_one_percent_of_fe():
-    base = paper_plate(basis_size=16)
-    drilled = Plate(base.length, base.width, base.thickness, base.material, base.holes_x, base.holes_y, basis_size=16,
-                    theory="mindlin")
-    np.testing.assert_allclose(np.asarray(_freqs(drilled))[3:11], _fe_plate("plate"), rtol=1e-2)
+def test_rotation_basis_derivatives_match_autodiff():
+    """``rotation_basis``'s derivatives (normal and tangential, with each end free, clamped or
+    pinned) equal forward-mode derivatives of its functions."""
+    from pdjax.structures.plate import rotation_basis
+
+    x = jnp.linspace(0.0, SIDE, 7)
+    for ends in (("free", "free"), ("clamped", "free"), ("free", "pinned")):
+        values = rotation_basis(x, SIDE, 5, ends, 4e-3)
+        for f, df in ((0, 1), (2, 3)):
+            auto = jax.vmap(jax.jacfwd(lambda t, f=f, e=ends: rotation_basis(t, SIDE, 5, e, 4e-3)[f]), out_axes=1)(x)
+            np.testing.assert_allclose(values[df], auto, rtol=1e-9, atol=1e-9 * float(jnp.max(jnp.abs(auto))))
+        # a held end holds the tangential rotation: every tangential function vanishes there
+        for end, at in ((0, 0), (1, -1)):
+            if ends[end] != "free":
+                np.testing.assert_allclose(values[2][:, at], 0.0, atol=1e-12)
+
+
+def test_mindlin_rigid_modes_carry_no_strain_energy():
+    """The free Mindlin plate's rigid modes (w and ψ = ∇w) have zero strain energy and unit mass."""
+    plate = _mindlin_paper_plate(basis_size=6)
+    K, M = _matrices(plate)
+    _, c = mode_coefficients(plate, 2)
+    rigid = c[:, :3]
+    np.testing.assert_allclose(rigid.T @ M @ rigid, np.eye(3), atol=1e-10)
+    assert float(jnp.max(jnp.abs(rigid.T @ K @ rigid))) < 1e-8 * float(jnp.max(jnp.abs(c[:, 3:].T @ K @ c[:, 3:])))
 
 
 def test_an_unknown_plate_theory_is_one_line():

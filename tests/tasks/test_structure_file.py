@@ -176,3 +176,38 @@ def test_a_design_study_of_your_own_beam(capsys, tmp_path):
     assert record["all_constraints_satisfied"] and optimum["particle_mass_kg"] <= problem["mass_budget_kg"] * (1 + 1e-9)
     assert 80.0 < optimum["frequency_hz_linear"][0] < 106.0
     assert record["config"]["structure_file"].endswith("bracket.toml") and len(record["paper_configurations"]) == 9
+
+
+PLATE = """
+[structure]
+kind = "plate"
+length_mm = 300.0
+width_mm = 200.0
+thickness_mm = 10.0
+boundary = "clamped"
+material = "steel"
+[[holes]]
+diameter_mm = 5.0
+lateral_mm = 0.0
+[bed]
+material = "tungsten_carbide"
+diameter_mm = 0.5
+packing = 0.9
+"""
+
+
+def test_a_plate_of_your_own_is_simulated(capsys, tmp_path):
+    """``simulate --config`` on a clamped plate with one filled hole: every test point's record,
+    and the energy ledger balanced (work = stored + dissipated, to 1e-3 of the work)."""
+    import pandas as pd
+
+    out = tmp_path / "sim"
+    code, _, err = run(capsys, "simulate", "--config", _file(tmp_path, PLATE), "--duration", "0.02", "--quiet",
+                       "--num-modes", "4", "--out", str(out))
+    assert code == 0, err
+    table = pd.read_csv(out / "timeseries.csv")
+    assert table["time_s"].iloc[-1] == pytest.approx(0.02, abs=2 / 25600) and len(table) > 100  # 25.6 kHz samples
+    assert {f"acceleration_m_s2_point{k}" for k in range(1, 5)} <= set(table.columns)
+    ledger = json.loads((out / "ledger.json").read_text())
+    assert ledger["config"]["structure_file"]["structure"]["kind"] == "plate"
+    assert ledger["energy_J"]["work"] > 0 and ledger["max_ledger_residual"] < 1e-3  # relative to the work done

@@ -260,7 +260,8 @@ def run_case(name, args):
 # --------------------------------------------------------------------------- pdjax's numbers
 def pdjax_reference(out):
     """pdjax's own frequencies for the same specimens (``OUT/pdjax.json``): the Euler–Bernoulli
-    beam (nominal and calibrated modulus) and the Rayleigh–Ritz Kirchhoff plate."""
+    beam (nominal and calibrated modulus) and the Rayleigh–Ritz Kirchhoff plate, and under
+    ``shear`` the Timoshenko beam and the Mindlin plate (nominal modulus)."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -293,6 +294,15 @@ def pdjax_reference(out):
         "cantilever_solid": {"nominal": listed(Beam(0.4, Section(0.04, 0.02), STEEL, boundary="clamped-free")
                                                .bending_frequencies(6))},
     }
+    for name, structure in (("beam", Beam(0.5, beam.section, STEEL)), ("beam_solid", Beam(0.5, solid_section, STEEL)),
+                            ("cantilever", Beam(0.4, Section(0.04, 0.02, cant_holes), STEEL, boundary="clamped-free")),
+                            ("cantilever_solid", Beam(0.4, Section(0.04, 0.02), STEEL, boundary="clamped-free"))):
+        timoshenko = Beam(structure.length, structure.section, STEEL, boundary=structure.boundary,
+                          theory="timoshenko")
+        ref[name]["shear"] = listed(timoshenko.modes(6).omega[timoshenko.rigid_modes:] / (2.0 * np.pi))
+    for name, structure in (("plate", plate), ("plate_solid", plain)):
+        ref[name]["shear"] = _plate_hz(Plate(0.3, 0.3, 13e-3, STEEL, structure.holes_x, structure.holes_y,
+                                             basis_size=PLATE_BASIS, theory="mindlin"))
     ref["provenance"] = _provenance({"pdjax_reference": True, "plate_basis": PLATE_BASIS})
     with open(os.path.join(out, "pdjax.json"), "w") as fh:
         json.dump(ref, fh, indent=1)
