@@ -321,6 +321,8 @@ def test_time_domain_check_agrees_with_the_linearised_route(spaces, objectives):
     ("band_hz = [5000.0, 100.0]", "key 'band_hz' = [5000.0, 100.0] must be [lo, hi]"),
     ("steps = [", "malformed TOML"),
     ("modes = [1, 6]", "key 'modes' = [1, 6] must be a non-empty list of distinct mode numbers in [1, 5]"),
+    ("modes = [2, 2]", "key 'modes' = [2, 2] must be a non-empty list of distinct mode numbers in [1, 5]"),
+    ("modes = [" + "1, " * 200000 + "1]", "must be a non-empty list of distinct mode numbers in [1, 5]"),
     # the plate study's keys, the same checker
     ("structure = 'plate'\nsteps = 0", "key 'steps' = 0 is outside the allowed range [1, 10000]"),
     ("structure = 'plate'\nmass_budget_g = -0.5",
