@@ -45,3 +45,19 @@ def test_a_usable_cache_folder_is_enabled(monkeypatch, tmp_path, restore_jax_cac
     assert cache.enable() == str(tmp_path / "c" / "jax")
     assert jax.config.jax_compilation_cache_dir == str(tmp_path / "c" / "jax")
     assert stat.S_IMODE((tmp_path / "c").stat().st_mode) == 0o700
+
+
+def test_a_read_only_cache_folder_falls_back_with_one_warning(capsys, monkeypatch, tmp_path,
+                                                             restore_jax_cache_settings):
+    """An existing folder the process may not write (root ignores chmod, so the permission check
+    itself answers no): one warning, no cache, nothing raised."""
+    folder = tmp_path / "ro" / "jax"
+    folder.mkdir(parents=True)
+    monkeypatch.delenv("PDJAX_NO_CACHE", raising=False)
+    monkeypatch.setenv("PDJAX_CACHE_DIR", str(folder))
+    real_access = os.access
+    monkeypatch.setattr(cache.os, "access", lambda p, mode: False if str(p) == str(folder) else real_access(p, mode))
+    assert cache.enable() is None
+    assert jax.config.jax_enable_compilation_cache is False
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not usable" in err[0] and "not a writable folder" in err[0], err
