@@ -2,8 +2,8 @@
 
 A study is a flat TOML table (``optimise/beam.toml``, ``optimise/plate.toml``: every key with
 its default); ``structure = "beam" | "plate"`` (default "beam") picks the design space, once
-(``STUDIES``); a beam study's ``structure_file`` (a ``pdjax.tasks.structure_file`` TOML,
-relative to the study's file) designs that beam instead of the paper's; everything else is
+(``STUDIES``); ``structure_file`` (a ``pdjax.tasks.structure_file`` TOML, relative to the
+study's file) designs that beam or plate instead of the paper's; everything else is
 common: the checked configuration (one line naming the key, the value and the allowed range
 on a bad one), the paper's configurations evaluated on
 the same route and objective, the optimiser driver (``pdjax.tasks.design.run``: seeded starts
@@ -18,7 +18,9 @@ with its margin, per-mode damping, the paper's configurations), ``convergence.pn
   configuration within it); the paper's nine configurations (Table 4) for comparison.
 * plate: the paper's plate, its eight holes filled (diameter, material, Θ and fill extent
   per hole) under a particle-mass budget (default: the paper's arrangement 2, 401.6 g); the
-  paper's two arrangements (WC 0.5 mm, Θ = 1) for comparison.
+  paper's two arrangements (WC 0.5 mm, Θ = 1) for comparison; a plate of your own: its holes
+  (one diameter, each running its side), budget default half of every hole filled (WC 0.5 mm,
+  Θ = 1), which is its reference.
 """
 
 import dataclasses
@@ -207,7 +209,8 @@ def _plate_csv(path, record):
     buf, w = result_csv(record)
     best = record["optimum"]
     name = record["objective"]["name"]
-    labels = [f"x{i}" for i in range(4)] + [f"y{i}" for i in range(4)]
+    nx = record["problem"].get("x_holes", 4)
+    labels = [f"x{i}" for i in range(nx)] + [f"y{i}" for i in range(len(record["problem"]["laterals_m"]) - nx)]
     for key, unit in (("diameter", "m"), ("packing", ""), ("fill_start", "m"), ("fill_end", "m"),
                       ("mass_scale", "")):
         values = best["physical"][key]
@@ -247,26 +250,28 @@ def _plate_plots(out_dir, record, space):
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
-    EXCITATION_XY, MEASUREMENT_XY = np.asarray(paper.PLATE_SETUP.excitation), np.asarray(paper.PLATE_SETUP.measurement)
+    EXCITATION_XY, MEASUREMENT_XY = np.asarray(space.setup.excitation), np.asarray(space.setup.measurement)
+    arrangements = record["paper_arrangements"]
+    reference = "partial" if "partial" in arrangements else "full"
 
     sign = -1 if record["objective"]["sense"] == "max" else 1
     convergence_figure(out_dir, record, f"plate, convergence, objective {record['objective']['name']} "
                                         f"({_route_title(record)})",
-                       [(sign * math.log(p["objective"]), "k" if k == "partial" else "0.5", f"paper {p['name']}")
-                        for k, p in record["paper_arrangements"].items()])
+                       [(sign * math.log(p["objective"]), "k" if k == reference else "0.5", _reference_name(record, p))
+                        for k, p in arrangements.items()])
 
-    mm, side = 1e3, space.length
+    mm, side, across = 1e3, space.length, space.plan_width
     norm = Normalize(space.packing_min if space.packing_min < 1 else 0.0, 1.0)
     cmap = matplotlib.colormaps["viridis"]
-    panels = [("optimum", record["optimum"]), ("paper", record["paper_arrangements"]["partial"])]
+    panels = [("optimum", record["optimum"]), ("paper", arrangements[reference])]
     fig = Figure(figsize=(11, 6.0), layout="constrained")
     axes = fig.subplots(1, 2)
     for a, (kind, s) in zip(axes, panels):
         p = s["physical"]
-        a.add_patch(Rectangle((0, 0), side * mm, side * mm, fc="0.92", ec="k"))
+        a.add_patch(Rectangle((0, 0), side * mm, across * mm, fc="0.92", ec="k"))
         n = space.holes_per_direction
         for i, lateral in enumerate(space.laterals):
-            c = (0.5 * side + lateral) * mm
+            c = (0.5 * (across if i < n else side) + lateral) * mm
             lo, hi = p["fill_start"][i] * mm, p["fill_end"][i] * mm
             line = dict(color="0.6", lw=1)
             if i < n:  # along x
@@ -275,7 +280,7 @@ def _plate_plots(out_dir, record, space):
                     a.plot([lo, hi], [c, c], color=cmap(norm(p["packing"][i])), lw=6, solid_capstyle="butt")
                     a.text(0.5 * (lo + hi), c + 5, f"Θ {p['packing'][i]:.2f}", ha="center", fontsize=7)
             else:
-                a.plot([c, c], [0, side * mm], **line)
+                a.plot([c, c], [0, across * mm], **line)
                 if hi > lo:
                     a.plot([c, c], [lo, hi], color=cmap(norm(p["packing"][i])), lw=6, solid_capstyle="butt")
                     a.text(c + 4, 0.5 * (lo + hi), f"Θ {p['packing'][i]:.2f}", rotation=90, va="center", fontsize=7)
@@ -284,18 +289,24 @@ def _plate_plots(out_dir, record, space):
             a.plot(x * mm, y * mm, "ks" if k == space.measurement else "k.", ms=6)
             a.text(x * mm + 4, y * mm + 4, f"#{k + 1}", fontsize=8)
         a.set_xlim(-5, side * mm + 5)
-        a.set_ylim(-5, side * mm + 5)
+        a.set_ylim(-5, across * mm + 5)
         a.set_aspect("equal")
         a.set_xlabel("x (mm)")
         a.set_ylabel("y (mm)")
         title = (f"optimum: {s['material']}, d = {p['diameter'] * mm:.3f} mm" if kind == "optimum"
-                 else f"paper's {s['name']}: WC, d = 0.5 mm")
+                 else f"{_reference_name(record, s)}: WC, d = 0.5 mm")
         a.set_title(f"{title}\n{s['particle_mass_kg'] * 1e3:.1f} g, {record['objective']['name']} = "
                     f"{s['objective']:.4g}", fontsize=9)
     fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=axes, shrink=0.7, label="packing ratio Θ")
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", fontsize=8, frameon=False)
     fig.suptitle(f"fill extents per hole (bars; holes start at x = 0 / y = 0); {_route_title(record)}")
     io.save_figure(fig, os.path.join(out_dir, "design.png"))
+
+
+def _reference_name(record, arrangement):
+    """A plate reference's name: the paper's arrangement, or your plate's full fill."""
+    own = record.get("config", {}).get("structure_file")
+    return f"your plate, {arrangement['name']}" if own else f"paper's {arrangement['name']}"
 
 
 def _plate_describe(record):
@@ -311,10 +322,21 @@ def _plate_describe(record):
     if td is not None:
         lines[0] += f", {b['objective_time_domain']:.5g} (time domain)"
     for k, p in record["paper_arrangements"].items():
-        lines.append(f"paper's {p['name']}, {p['particle_mass_kg'] * 1e3:.1f} g: {p['objective']:.5g}; "
+        lines.append(f"{_reference_name(record, p)}, {p['particle_mass_kg'] * 1e3:.1f} g: {p['objective']:.5g}; "
                      f"improvement factor {record['improvement_factor'][k]:.3f}"
                      + (f", {td[k]:.3f} (time domain)" if td is not None else ""))
     return "\n".join(lines)
+
+
+def _own_structure(path, kind):
+    """(structure, test setup) of a study's ``structure_file``, which must describe a ``kind``."""
+    from pdjax.tasks import structure_file
+
+    specimen = structure_file.from_table(io.read_toml(path), path)
+    if specimen.kind != kind:
+        raise PdjaxInputError(f"structure_file = {path!r} describes a {specimen.kind}: the {kind} study takes a "
+                              f"{kind} (structure = {specimen.kind!r})")
+    return specimen.structure, specimen.setup
 
 
 class BeamStudy:
@@ -365,13 +387,7 @@ class BeamStudy:
 
         host = setup = None
         if config.get("structure_file"):  # a beam of your own: its geometry, material, boundary, holes
-            from pdjax.tasks import structure_file
-
-            specimen = structure_file.from_table(io.read_toml(config["structure_file"]), config["structure_file"])
-            if specimen.kind != "beam":
-                raise PdjaxInputError(f"structure_file = {config['structure_file']!r} describes a {specimen.kind}: "
-                                      "the beam study takes a beam")
-            host, setup = specimen.structure, specimen.setup
+            host, setup = _own_structure(config["structure_file"], "beam")
             progress(f"your beam from {config['structure_file']}: {len(host.holes())} holes; the study's holes and "
                      "hole_diameter_mm come from it")
         return beam_space(holes=config["holes"], hole_diameter=config["hole_diameter_mm"] * 1e-3,
@@ -474,11 +490,16 @@ class PlateStudy:
         "time_domain": COMMON["time_domain"],
         "closure": COMMON["closure"],
         "force_rms_n": COMMON["force_rms_n"],
+        "structure_file": ("", str, None, None, ""),  # your own plate (pdjax.tasks.structure_file); "": the paper's
     }
     ARRANGEMENT_NAMES = {"full": "arrangement 1 (full)", "partial": "arrangement 2 (partial)"}
+    #: A plate of your own: its one reference, every hole filled.
+    OWN_NAME = "every hole filled"
     route = "calibrated linearised model on the traceable plate system (pdjax.tasks.design.plate)"
 
     def check(self, config, where):
+        if not config["structure_file"]:  # (the paper's plate: the hash predates the key)
+            config.pop("structure_file")
         _level(config, where)
         budget = config["mass_budget_g"]
         if budget != -1.0 and budget <= 0.0:
@@ -488,9 +509,13 @@ class PlateStudy:
     def space(self, config, progress):
         from pdjax.tasks.design import plate_space
 
+        host = setup = None
+        if config.get("structure_file"):  # a plate of your own: its plan, material, edges, holes
+            host, setup = _own_structure(config["structure_file"], "plate")
+            progress(f"your plate from {config['structure_file']}: {len(host.holes())} holes")
         progress("plate problem: modes of the empty drilled plate, bands from the full arrangement ...")
         budget = None if config["mass_budget_g"] == -1.0 else config["mass_budget_g"] * 1e-3
-        return plate_space(basis_size=config["basis_size"], num_modes=config["num_modes"],
+        return plate_space(host=host, setup=setup, basis_size=config["basis_size"], num_modes=config["num_modes"],
                            spheres_per_hole=config["spheres_per_hole"], shear_nodes=config["shear_nodes"],
                            resolution_hz=config["resolution_hz"], measurement=config["point"] - 1,
                            diameter_range=(config["diameter_mm_min"] * 1e-3, config["diameter_mm_max"] * 1e-3),
@@ -516,13 +541,15 @@ class PlateStudy:
         from pdjax.tasks.design import PAPER_DIAMETER, PAPER_PACKING
 
         paper = {}
-        for arrangement in ("full", "partial"):
+        own = bool(space.setup_points)
+        for arrangement in ("full",) if own else ("full", "partial"):
             s = summary(space.paper_physical(arrangement), "tungsten_carbide")
-            s.update(arrangement=arrangement, name=self.ARRANGEMENT_NAMES[arrangement],
+            s.update(arrangement=arrangement, name=self.OWN_NAME if own else self.ARRANGEMENT_NAMES[arrangement],
                      diameter_mm=PAPER_DIAMETER * 1e3, packing=PAPER_PACKING,
                      within_budget=s["particle_mass_kg"] <= space.mass_budget)
             paper[arrangement] = s
-            progress(f"paper's {s['name']}: objective {s['objective']:.6g}, mass {s['particle_mass_kg'] * 1e3:.1f} g")
+            progress(f"{'your plate' if own else 'paper'}'s {s['name']}: objective {s['objective']:.6g}, mass "
+                     f"{s['particle_mass_kg'] * 1e3:.1f} g")
         progress(f"mass budget {space.mass_budget * 1e3:.2f} g")
         return paper, space
 
@@ -544,7 +571,8 @@ class PlateStudy:
         return {"mass_budget_kg": space.mass_budget, "structure_mass_kg": space.structure_mass,
                 "diameter_range_m": list(space.diameter_range), "packing_min": space.packing_min,
                 "min_fill_length_m": space.min_fill_length, "hole_diameter_m": space.hole_diameter,
-                "hole_length_m": space.length, "laterals_m": list(space.laterals),
+                "hole_length_m": space.length, "laterals_m": list(space.laterals), "x_holes": space.holes_per_direction,
+                "hole_lengths_m": list(space.hole_lengths),
                 "bands_hz": [list(space.bands[0]), list(space.bands[1])],
                 "lines_hz": [float(space.freqs[0]), float(space.freqs[-1]), space.resolution_hz],
                 "spheres_per_hole": space.spheres_per_hole, "num_modes": space.num_modes,
@@ -581,7 +609,8 @@ def load_config(path=None, overrides=None):
         from pdjax._validate import PdjaxInputError
 
         raise PdjaxInputError(f"config {path}: key 'structure' must be 'beam' or 'plate': a design study does not "
-                              "take a [structure] table; name your beam's file with structure_file = \"FILE.toml\"")
+                              "take a [structure] table; name your beam's or plate's file with "
+                              "structure_file = \"FILE.toml\"")
     study = STUDIES.get(structure, STUDIES["beam"])
     defaults = {"structure": (study.name, str, None, None, ""), **study.DEFAULTS}
     config, where = read_config(path, overrides, defaults, {**CHOICES, "structure": tuple(STUDIES)})

@@ -211,3 +211,28 @@ def test_a_plate_of_your_own_is_simulated(capsys, tmp_path):
     ledger = json.loads((out / "ledger.json").read_text())
     assert ledger["config"]["structure_file"]["structure"]["kind"] == "plate"
     assert ledger["energy_J"]["work"] > 0 and ledger["max_ledger_residual"] < 1e-3  # relative to the work done
+
+
+@pytest.mark.slow
+def test_a_design_study_of_your_own_plate(capsys, tmp_path):
+    """``optimise`` with ``structure = "plate"`` and ``structure_file``: a clamped 300 × 200 mm
+    plate with two x-holes and one y-hole (crossing at one depth) is designed on its own modes and
+    test points; its one reference is every hole filled, the budget half of that, every
+    constraint satisfied (a y-hole's fill within its 200 mm)."""
+    from helpers import run_study
+
+    text = PLATE.replace("lateral_mm = 0.0", "lateral_mm = -40.0\n[[holes]]\ndiameter_mm = 5.0\nlateral_mm = 40.0\n"
+                                             "[[holes]]\ndiameter_mm = 5.0\ndirection = \"y\"\nlateral_mm = 30.0")
+    _file(tmp_path, text, "panel.toml")
+    study = ('structure = "plate"\nstructure_file = "panel.toml"\nmaterials = ["tungsten_carbide"]\nsteps = 2\n'
+             "starts = 1\ntime_domain = false\nbasis_size = 6\nnum_modes = 8\nspheres_per_hole = 1\nshear_nodes = 2\n"
+             "resolution_hz = 4.0\n")
+    out, record = run_study(study, tmp_path, capsys)
+    problem, optimum = record["problem"], record["optimum"]
+    assert problem["x_holes"] == 2 and problem["hole_lengths_m"] == pytest.approx([0.3, 0.3, 0.2])
+    assert set(record["paper_arrangements"]) == {"full"}
+    full = record["paper_arrangements"]["full"]
+    assert problem["mass_budget_kg"] == pytest.approx(0.5 * full["particle_mass_kg"], rel=1e-9)
+    assert record["all_constraints_satisfied"] and optimum["particle_mass_kg"] <= problem["mass_budget_kg"] * (1 + 1e-9)
+    assert optimum["physical"]["fill_end"][2] <= 0.2 + 1e-12 and len(optimum["zeta"]) == 8
+    assert (out / "design.png").exists() and record["config"]["structure_file"].endswith("panel.toml")

@@ -1,8 +1,9 @@
-"""The design space of particle dampers in the paper's plate (docs/MODEL.md §15, "Plate").
+"""The design space of particle dampers in a plate (docs/MODEL.md §15, "Plate"; §20).
 
-The plate's eight holes (``plate.paper_plate``: four each way, crossing on the mid-plane)
-are inputs; designed are one particle diameter and material for all holes and, **per
-hole**, the packing ratio Θ and the fill extent [start, end] along the hole.
+The plate's holes (the paper's eight, ``plate.paper_plate``: four each way, crossing on the
+mid-plane; or those of a plate of your own, ``plate_space(host=)``) are inputs; designed are
+one particle diameter and material for all holes and, **per hole**, the packing ratio Θ and
+the fill extent [start, end] along the hole.
 ``PlateSpace`` (build with ``plate_space``) maps an unconstrained ``PlateDesign`` onto the
 feasible set, so every iterate satisfies every constraint:
 
@@ -46,8 +47,8 @@ from pdjax.model.linear import linear_frf
 from pdjax.model.system import ModalSystem, modal_system
 from pdjax.paper.specimens import PLATE_SETUP, POINT_2, arrangement_system, paper_plate
 from pdjax.paper.specimens import arrangement as paper_arrangement
-from pdjax.structures.base import Modes
-from pdjax.structures.plate import RIGID_BODY_MODES, mode_coefficients
+from pdjax.structures.base import Modes, TestSetup
+from pdjax.structures.plate import Plate, mode_coefficients
 from pdjax.tasks.calibration import SETTINGS
 from pdjax.tasks.design.space import (
     EPS,
@@ -133,8 +134,11 @@ def _overlap(lo1, hi1, lo2, hi2):
 class PlateSpace(AbstractDesignSpace):
     """The plate's design space (SI units). Build with ``plate_space``.
 
-    ``length`` L of every hole (the plate's side), ``hole_diameter``, ``laterals`` (8,)
-    hole axes from the centre (x-holes first); the design box (``diameter_range`` m,
+    ``length`` L of the plate along x (the x-holes' length; ``width`` along y, the y-holes',
+    0: square), ``hole_diameter``, ``laterals`` hole axes from the centre (x-holes first, the
+    first ``x_holes`` of them; 0: half), ``offsets`` their depths (default the mid-plane); the
+    test points ``setup_points`` ((x, y) of the force, ((x, y), …) of the responses, m; default
+    the paper's); the design box (``diameter_range`` m,
     ``packing_min``, ``min_fill_length`` m); ``mass_budget`` kg, ``structure_mass`` kg (the
     empty drilled plate); the model (``basis_size``, ``num_modes``, ``spheres_per_hole``,
     ``shear_nodes``, ``force_rms`` N, ``band_hz`` Hz, ``resolution_hz``, ``iterations``,
@@ -167,6 +171,11 @@ class PlateSpace(AbstractDesignSpace):
     modes: PlateModes = None
     mass_iterations: int = 64
     granular: tuple = ()
+    # a plate of your own (``plate_space(host=)``), as hashable values; empty: the paper's plate
+    width: float = 0.0
+    x_holes: int = 0
+    offsets: tuple = ()
+    setup_points: tuple = ()
 
     design_class = PlateDesign
     physical_class = PlatePhysical
@@ -179,7 +188,31 @@ class PlateSpace(AbstractDesignSpace):
 
     @property
     def holes_per_direction(self):
-        return len(self.laterals) // 2
+        """The number of x-holes (they come first; the rest run along y)."""
+        return self.x_holes or len(self.laterals) // 2
+
+    @property
+    def plan_width(self):
+        """The plate's side along y, m."""
+        return self.width or self.length
+
+    @property
+    def hole_lengths(self):
+        """Each hole's length (an x-hole runs the plate's length, a y-hole its width), m."""
+        n = self.holes_per_direction
+        return (self.length,) * n + (self.plan_width,) * (self.holes - n)
+
+    @property
+    def hole_offsets(self):
+        return self.offsets or (0.0,) * self.holes
+
+    @property
+    def setup(self):
+        """The plate's ``TestSetup``: the paper's, or the structure file's."""
+        if not self.setup_points:
+            return PLATE_SETUP
+        force, points = self.setup_points
+        return TestSetup(np.asarray(force), np.asarray(points))  # concrete, also under tracing
 
     @property
     def radius(self):
@@ -213,11 +246,13 @@ class PlateSpace(AbstractDesignSpace):
         half = 0.5 * height[..., None]
         z = -radius + half * (jnp.asarray(xi) + 1.0)  # (n, n, order)
         r = jnp.sqrt(jnp.maximum(radius**2 - z**2, 0.0))
-        xc = 0.5 * self.length + lat[None, n:, None]  # along x-hole i: the y-hole's axis (square plate)
-        yc = 0.5 * self.length + lat[:n, None, None]  # along y-hole j: the x-hole's axis
+        xc = 0.5 * self.length + lat[None, n:, None]  # along x-hole i: the y-hole's axis
+        yc = 0.5 * self.plan_width + lat[:n, None, None]  # along y-hole j: the x-hole's axis
         lx = _overlap(xc - r, xc + r, start[:n, None, None], end[:n, None, None])
         ly = _overlap(yc - r, yc + r, start[None, n:, None], end[None, n:, None])
-        shared = jnp.sum(half * jnp.asarray(wi) * lx * ly, axis=-1)  # (n, n)
+        depth = np.asarray(self.hole_offsets)
+        crossing = np.abs(depth[:n, None] - depth[None, n:]) < 2.0 * radius  # same depth (else a diameter apart)
+        shared = jnp.where(crossing, jnp.sum(half * jnp.asarray(wi) * lx * ly, axis=-1), 0.0)  # (x-holes, y-holes)
         return own - 0.5 * jnp.concatenate([jnp.sum(shared, axis=1), jnp.sum(shared, axis=0)])
 
     def particle_mass(self, physical: PlatePhysical, material):
@@ -236,7 +271,7 @@ class PlateSpace(AbstractDesignSpace):
         """Map unconstrained ``d`` onto the feasible set (module docs)."""
         lo, hi = self.diameter_range
         diameter = lo + (hi - lo) * jax.nn.sigmoid(d.diameter)
-        L, lmin, tmin = self.length, self.min_fill_length, self.packing_min
+        L, lmin, tmin = jnp.asarray(self.hole_lengths), self.min_fill_length, self.packing_min
         lmin_in = lmin + EPS if lmin > 0 else 0.0
         p = (1.0 - tmin) * jax.nn.sigmoid(d.packing)  # excess over Θ_min
         q = (L - lmin_in) * jax.nn.sigmoid(d.fill_length)  # excess over ℓ_min
@@ -259,8 +294,10 @@ class PlateSpace(AbstractDesignSpace):
         """The holes (x-holes first) on the floored extents, for the sphere and shear terms
         (module docs)."""
         ell = jnp.sqrt((physical.fill_end - physical.fill_start) ** 2 + EXTENT_FLOOR**2)
-        return tuple(Hole(self.hole_diameter, self.length + EXTENT_FLOOR, physical.fill_start[i],
-                          physical.fill_start[i] + ell[i], 0.0, lateral) for i, lateral in enumerate(self.laterals))
+        return tuple(Hole(self.hole_diameter, length + EXTENT_FLOOR, physical.fill_start[i],
+                          physical.fill_start[i] + ell[i], offset, lateral)
+                     for i, (length, offset, lateral) in enumerate(zip(self.hole_lengths, self.hole_offsets,
+                                                                         self.laterals)))
 
     def system(self, physical: PlatePhysical, material) -> ModalSystem:
         """The calibrated plate ``ModalSystem`` of a physical design (traceable in every leaf):
@@ -274,7 +311,7 @@ class PlateSpace(AbstractDesignSpace):
         # the granular closure, or the contact closure's (restitution, contact modulus, pressure scale)
         closure = self.closure_kwargs() or dict(zip(("restitution", "contact_modulus", "pressure_scale"),
                                                     (jnp.asarray(v) for v in self.closure)))
-        return modal_system(plate, beds, self.num_modes, m.zeta, PLATE_SETUP, self.spheres_per_hole,
+        return modal_system(plate, beds, self.num_modes, m.zeta, self.setup, self.spheres_per_hole,
                             shear_nodes=self.shear_nodes, modes=m.modes, **closure)
 
     def constraints(self, physical: PlatePhysical, material):
@@ -299,12 +336,18 @@ class PlateSpace(AbstractDesignSpace):
     def paper_physical(self, arrangement, diameter=PAPER_DIAMETER, packing=PAPER_PACKING):
         """The paper's ``arrangement`` ("full": arrangement 1, 671 g measured; "partial":
         arrangement 2, 402 g, ``paper.arrangement``) as a ``PlatePhysical``
-        (unfilled holes: extent 0 at their start)."""
+        (unfilled holes: extent 0 at their start). A plate of your own has "full" only: every
+        hole filled over its length."""
+        n = self.holes
+        if self.setup_points:
+            if arrangement != "full":
+                raise PdjaxInputError(f"arrangement = {arrangement!r}: a plate of your own has only 'full'")
+            return PlatePhysical(jnp.asarray(diameter), jnp.full(n, packing), jnp.zeros(n),
+                                 jnp.asarray(self.hole_lengths), jnp.asarray(1.0))
         plate, filled, _ = paper_arrangement(self.modes.plate, arrangement)
         holes = plate.holes()
         start = [float(h.fill_start) if f else 0.0 for h, f in zip(holes, filled)]
         end = [float(h.fill_end) if f else 0.0 for h, f in zip(holes, filled)]
-        n = self.holes
         return PlatePhysical(jnp.asarray(diameter), jnp.full(n, packing), jnp.asarray(start), jnp.asarray(end),
                              jnp.asarray(1.0))
 
@@ -319,28 +362,48 @@ _jit_frf = eqx.filter_jit(lambda sys, freqs, force_rms, band_hz, iterations: lin
     sys, freqs, force_rms=force_rms, band_hz=band_hz, iterations=iterations))
 
 
+def _with_basis(plate: Plate, basis_size):
+    """``plate`` on ``basis_size`` × ``basis_size`` Ritz functions (everything else as it is)."""
+    if plate.basis_size == basis_size:
+        return plate
+    return Plate(plate.length, plate.width, plate.thickness, plate.material, plate.holes_x, plate.holes_y,
+                 basis_size=basis_size, damping=plate.damping, edges=plate.edges, theory=plate.theory)
+
+
 def plate_space(basis_size=12, num_modes=12, spheres_per_hole=5, shear_nodes=24, resolution_hz=None,
                 iterations=None, measurement=POINT_2, diameter_range=(0.1e-3, 0.5e-3), packing_min=0.5,
-                min_fill_length=0.0, mass_budget=None, closure="contact", force_rms=None):
+                min_fill_length=0.0, mass_budget=None, closure="contact", force_rms=None, host=None, setup=None):
     """The paper's plate (``plate.paper_plate``, 300 × 300 × 13 mm, 4 + 4 holes of 6 mm) to be
     filled; the closure and test level are the beam's calibration (``calibration.SETTINGS``), or
     with ``closure`` = "granular" the granular closure at the paper's 10 N (``force_rms`` N RMS
-    overrides the level: ``space.closure_settings``).
+    overrides the level: ``space.closure_settings``). With ``host`` (a ``Plate`` of your own,
+    e.g. a structure file's, on ``basis_size`` functions, and its test points ``setup``), that
+    plate's plan, thickness, material, edges, theory, damping and holes (one diameter; each
+    running its side) instead; its reference is every hole filled ("full").
 
-    ``mass_budget`` kg (default: the paper's partial arrangement 2, 401.6 g);
-    ``spheres_per_hole`` equivalent spheres in every hole, whatever its fill. The search bands
-    are placed on the coupled resonances of the full arrangement (WC 0.5 mm, Θ = 1,
-    ``model.bands.resonances``, pairs within 1 % merged): fixed, so the route stays
-    traceable; every design with at most that arrangement's mass has its resonances between
-    the empty plate's and the full arrangement's, well inside these bands for modes 1–5.
+    ``mass_budget`` kg (default: the paper's partial arrangement 2, 401.6 g; a plate of your own:
+    half its full fill's mass); ``spheres_per_hole`` equivalent spheres in every hole, whatever
+    its fill. The search bands are placed on the coupled resonances of the full arrangement (WC
+    0.5 mm, Θ = 1, ``model.bands.resonances``, pairs within 1 % merged): fixed, so the route
+    stays traceable; every design with at most that arrangement's mass has its resonances
+    between the empty plate's and the full arrangement's, well inside these bands for modes 1–5.
     Raises ``PdjaxInputError`` naming the parameter when the design box is empty.
     """
     s = dict(SETTINGS)
     resolution = s["resolution_hz"] if resolution_hz is None else float(resolution_hz)
     granular, level, iterations = closure_settings(closure, force_rms, iterations)
-    plate = paper_plate(basis_size=basis_size)
+    plate = paper_plate(basis_size=basis_size) if host is None else _with_basis(host, basis_size)
     holes = plate.holes_x + plate.holes_y
-    hole_diameter = float(holes[0].diameter)
+    diameters = {float(h.diameter) for h in holes}
+    if len(diameters) != 1:
+        raise PdjaxInputError(f"the plate's holes have diameters {sorted(diameters)} m: a design study needs one "
+                              "diameter for every hole" if holes else "the plate has no holes to fill")
+    for i, h in enumerate(holes):
+        side = float(plate.length if i < len(plate.holes_x) else plate.width)
+        if abs(float(h.length) - side) > 1e-9:
+            raise PdjaxInputError(f"hole {i} is {float(h.length):g} m long: a design study's holes run the plate's "
+                                  f"side ({side:g} m)")
+    hole_diameter = diameters.pop()
     lo, hi = (float(v) for v in diameter_range)
     d_hi = min(DIAMETER_RANGE[1], hole_diameter / 5.0)
     if not (DIAMETER_RANGE[0] <= lo < hi <= d_hi):
@@ -348,32 +411,46 @@ def plate_space(basis_size=12, num_modes=12, spheres_per_hole=5, shear_nodes=24,
                               f"<= {d_hi:g} m (material validity, a fifth of the hole diameter)")
     if not 0.0 < packing_min <= 1.0:
         raise PdjaxInputError(f"packing_min = {packing_min:g} is outside the allowed range (0, 1]")
-    length = float(plate.length)
-    if not 0.0 <= min_fill_length < length:
+    length, width = float(plate.length), float(plate.width)
+    shortest = min(float(h.length) for h in holes)
+    if not 0.0 <= min_fill_length < shortest:
         raise PdjaxInputError(f"min_fill_length = {min_fill_length:g} m is outside the allowed range "
-                              f"[0, {length:g}) m")
-    if not REPORTED_MODES <= int(num_modes) <= basis_size**2 - RIGID_BODY_MODES - 1:
+                              f"[0, {shortest:g}) m")
+    rigid = plate.rigid_modes
+    if not REPORTED_MODES <= int(num_modes) <= basis_size**2 - rigid - 1:
         raise PdjaxInputError(f"num_modes = {num_modes} is outside the allowed range [{REPORTED_MODES}, "
-                              f"{basis_size**2 - RIGID_BODY_MODES - 1}] (eight modes are reported)")
+                              f"{basis_size**2 - rigid - 1}] (eight modes are reported)")
     if not 1 <= int(spheres_per_hole) <= 50:
         raise PdjaxInputError(f"spheres_per_hole = {spheres_per_hole} is outside the allowed range [1, 50]")
     contact = tuple(float(v) for v in closure_defaults(None, None, None))
-    full = arrangement_system(plate, ParticleBed(TUNGSTEN_CARBIDE, PAPER_DIAMETER, PAPER_PACKING), "full",
-                              num_modes=num_modes, spheres_per_hole=spheres_per_hole, shear_nodes=shear_nodes)
+    reference_bed = ParticleBed(TUNGSTEN_CARBIDE, PAPER_DIAMETER, PAPER_PACKING)
+    if host is None:
+        full = arrangement_system(plate, reference_bed, "full", num_modes=num_modes, spheres_per_hole=spheres_per_hole,
+                                  shear_nodes=shear_nodes)
+    else:  # every hole filled over its length
+        whole = tuple(Hole(h.diameter, h.length, 0.0, h.length, h.offset, h.lateral) for h in holes)
+        nx = len(plate.holes_x)
+        filled = eqx.tree_at(lambda p: (p.holes_x, p.holes_y), plate, (whole[:nx], whole[nx:]))
+        full = modal_system(filled, (reference_bed,) * len(holes), int(num_modes), setup=setup,
+                            spheres_per_hole=spheres_per_hole, shear_nodes=shear_nodes)
     bands = mode_bands(resonances(full, REPORTED_MODES), 0.01)
     modes = PlateModes(plate, num_modes)
-    empty_hz = modes.omega[RIGID_BODY_MODES:RIGID_BODY_MODES + REPORTED_MODES] / (2.0 * math.pi)
+    empty_hz = modes.omega[rigid:rigid + REPORTED_MODES] / (2.0 * math.pi)
     top = float(mode_bands(empty_hz, 0.01)[1][-1])
-    rho = float(plate.material.density)
-    structure_mass = rho * float(plate.length * plate.width * plate.thickness) - sum(
-        rho * math.pi * float(h.radius) ** 2 * float(h.length) for h in holes)
+    own = {} if host is None else {
+        "width": width, "x_holes": len(plate.holes_x), "offsets": tuple(float(h.offset) for h in holes),
+        "setup_points": (tuple(float(v) for v in np.asarray(setup.excitation)),
+                         tuple(tuple(float(v) for v in p) for p in np.asarray(setup.measurement)))}
     space = PlateSpace(length, hole_diameter, tuple(float(h.lateral) for h in holes), (lo, hi),
-                       float(packing_min), float(min_fill_length), 0.0, structure_mass, int(basis_size),
+                       float(packing_min), float(min_fill_length), 0.0, float(plate.empty_mass), int(basis_size),
                        int(num_modes), int(spheres_per_hole), int(shear_nodes), level,
                        float(s["band_hz"]), resolution, iterations, int(measurement),
                        (tuple(map(float, bands[0])), tuple(map(float, bands[1]))), top, contact, modes,
-                       granular=granular)
-    budget = float(space.paper_mass("partial")) if mass_budget is None else float(mass_budget)
+                       granular=granular, **own)
+    if mass_budget is not None:
+        budget = float(mass_budget)
+    else:
+        budget = float(space.paper_mass("partial")) if host is None else 0.5 * float(space.paper_mass("full"))
     if not budget > 0.0:
         raise PdjaxInputError(f"mass_budget = {budget:g} kg is outside the allowed range (0, inf) kg")
     return dataclasses.replace(space, mass_budget=budget)

@@ -233,6 +233,11 @@ class AbstractDesignSpace(eqx.Module):
                                   f"({least:g} kg at packing_min and min_fill_length in every hole): raise "
                                   f"{self.budget_option} or lower packing_min / min_fill_length_mm")
 
+    @property
+    def hole_lengths(self):
+        """Each hole's length, m (every hole runs the structure's ``length``)."""
+        return (self.length,) * len(self.hole_names)
+
     def shared_constraints(self, physical, mass):
         """The constraint rows of every design: the particle diameter (the box, the
         material's validity, a fifth of the hole diameter), the particle ``mass`` (kg)
@@ -251,7 +256,7 @@ class AbstractDesignSpace(eqx.Module):
                      constraint_row(f"hole {name} packing Theta (problem minimum)", p.packing[i], self.packing_min,
                                     ">=", ""),
                      constraint_row(f"hole {name} fill_start", p.fill_start[i], 0.0, ">=", "m"),
-                     constraint_row(f"hole {name} fill_end", p.fill_end[i], self.length, "<=", "m"),
+                     constraint_row(f"hole {name} fill_end", p.fill_end[i], self.hole_lengths[i], "<=", "m"),
                      constraint_row(f"hole {name} fill length", p.fill_end[i] - p.fill_start[i],
                                     self.min_fill_length, ">=", "m")]
         return rows
