@@ -429,18 +429,18 @@ def _mindlin_energy(gx, gy, rigidity, shear, rotary, mass):
 
 
 def crossings(plate: Plate):
-    """Where an x-hole and a y-hole cross at the same depth: ((x, y) m, shared volume m³) per
-    crossing — the two cylinders' common volume, 16R³/3 for equal radii, less where a hole
-    ends within it. The strip model removes it with both holes; this puts it back once."""
+    """Where an x-hole and a y-hole cross: ((x, y) m, shared volume m³) per pair — at one depth
+    the two cylinders' common volume, 16R³/3 for equal radii, less where a hole ends within it;
+    0 for holes a diameter apart in depth. The line models remove it with both holes; this puts
+    it back once."""
     out = []
     for hx in plate.holes_x:
         for hy in plate.holes_y:
-            apart = concrete(jnp.abs(hx.offset - hy.offset) >= hx.radius + hy.radius)
-            if apart is not None and bool(apart):
-                continue
+            apart = jnp.abs(hx.offset - hy.offset) >= hx.radius + hy.radius  # (also traced)
             volume = _shared_volume(hx, hy, plate, 2.0 * jnp.minimum(hx.radius, hy.radius), (0.0, hx.length),
                                     (0.0, hy.length))
-            out.append(((0.5 * plate.length + hy.lateral, 0.5 * plate.width + hx.lateral), volume))
+            out.append(((0.5 * plate.length + hy.lateral, 0.5 * plate.width + hx.lateral),
+                        jnp.where(apart, 0.0, volume)))
     return out
 
 

@@ -466,3 +466,16 @@ def test_mindlin_frequency_gradient_matches_central_differences():
     assert math.isfinite(grad) and grad > 0
     for step in (1e-6, 1e-7):
         assert grad == pytest.approx(central_difference(first, H, step), rel=1e-5)
+
+
+def test_holes_a_diameter_apart_in_depth_share_no_volume():
+    """An x-hole 4 mm above the mid-plane and a y-hole 4 mm below (8 mm apart, > 6 mm) do not
+    meet: the empty mass is the solid's less both holes, also when computed under jit."""
+    x = Hole(2 * R, SIDE, offset=4e-3, lateral=0.0)
+    y = Hole(2 * R, SIDE, offset=-4e-3, lateral=0.0)
+    plate = Plate(SIDE, SIDE, 0.02, Material(RHO, E, NU), (x,), (y,), basis_size=4)
+    expected = RHO * (SIDE * SIDE * 0.02 - 2 * math.pi * R**2 * SIDE)
+    assert float(plate.empty_mass) == pytest.approx(expected, rel=1e-12)
+    assert float(eqx.filter_jit(lambda p: p.empty_mass)(plate)) == pytest.approx(expected, rel=1e-12)
+    _, M = _matrices(plate)
+    assert float(M[0, 0]) == pytest.approx(expected, rel=1e-12)
