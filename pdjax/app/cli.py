@@ -81,20 +81,21 @@ def _bed(args):
 
 def _system(args, bed, closure=None, structure=None):
     """The paper's test on ``--structure`` with ``bed``, under the shipped calibrated closure
-    (``--uncalibrated``: the physical one; ``closure``: that contact ``Closure``, with the
-    specimen ``structure`` built beforehand)."""
+    (``--uncalibrated``: the physical one; ``closure``: that contact ``Closure`` or, with
+    ``--closure granular``, that ``GranularClosure``, with the specimen ``structure`` built
+    beforehand)."""
     from pdjax import paper
 
     kwargs = {"calibrated": not getattr(args, "uncalibrated", False)}
-    if closure is not None:
-        kwargs = {**closure.parameters(), "structure": structure}
     granular = getattr(args, "closure", "contact") == "granular"
     if granular:
         from pdjax.bed.closure import load_granular
         from pdjax.tasks.closure_fit import specimen_kwargs
 
-        kwargs = specimen_kwargs(args.structure if args.specimen is None else "user", args.num_modes,
-                                 load_granular())
+        kwargs = {**specimen_kwargs(args.structure if args.specimen is None else "user", args.num_modes,
+                                    load_granular() if closure is None else closure), "structure": structure}
+    elif closure is not None:
+        kwargs = {**closure.parameters(), "structure": structure}
     if args.specimen is not None:  # a structure file's (--config)
         kwargs.pop("structure", None)
         return args.specimen.system(bed, args.num_modes, **kwargs)
@@ -178,26 +179,27 @@ def _damping(args):
     system = _system(args, bed)
     point = protocol.default_point if args.point is None else args.point
     bands = search_bands(system, count, protocol.band_rule)
-    zeta_std = None  # the calibrated contact closure's, on the linear route
+    zeta_std = None  # the fitted closure's, on the linear route
     if args.route == "linear":
         # one compiled function (cached between runs), not hundreds of eager op compilations
         from pdjax.tasks.closure_fit import SETTINGS as GRANULAR_SETTINGS
 
         iterations = GRANULAR_SETTINGS["iterations"] if granular else 4
-        if granular or args.uncalibrated:
+        if args.uncalibrated:
             result = eqx.filter_jit(damping)(system, "linear", count, point - 1, bands, force_rms=level,
                                              iterations=iterations)
-        else:  # with the calibrated closure's uncertainty, by the delta method (docs/MODEL.md §13)
-            from pdjax.tasks import calibration
+        else:  # with the fitted closure's uncertainty, by the delta method (docs/MODEL.md §13, §18)
+            from pdjax.tasks import calibration, closure_fit
 
             specimen = paper.specimen(args.structure) if args.specimen is None else None  # concrete: checks run
+            to_closure = closure_fit.to_closure if granular else calibration.from_unconstrained
 
             def run(theta):
-                sys_theta = _system(args, bed, calibration.from_unconstrained(theta), specimen)
+                sys_theta = _system(args, bed, to_closure(theta), specimen)
                 out = damping(sys_theta, "linear", count, point - 1, bands, force_rms=level, iterations=iterations)
                 return out.zeta, out
 
-            theta, covariance = calibration.shipped_covariance()
+            theta, covariance = (closure_fit if granular else calibration).shipped_covariance()
 
             def damping_with_std(t):  # (its name is the compilation cache's entry)
                 return calibration.delta_std(run, t, covariance, has_aux=True)
@@ -259,7 +261,7 @@ def _damping(args):
         own = m["point_weight"] is not None and m["point_weight"] < 1.0
         print(f"{m['mode']:>4} {m['frequency_hz']:9.1f} {zeta:>9}{std}" + (" *" if own else ""))
     if zeta_std is not None:
-        print("± std: the calibrated closure's Laplace uncertainty, propagated by the delta method")
+        print("± std: the fitted closure's Laplace uncertainty, propagated by the delta method")
     if any(m["point_weight"] is not None and m["point_weight"] < 1.0 for m in out["modes"]):
         print("* no clear peak at the measurement point (the beds damp the mode into a flank): zeta from the "
               "mode's own coordinate, in part or in full (point_weight in --json; docs/MODEL.md §8)")

@@ -27,7 +27,7 @@ import numpy as np
 
 from pdjax import paper
 from pdjax._validate import PdjaxInputError
-from pdjax.bed.closure import GRANULAR, GRANULAR_NAMES, GranularClosure
+from pdjax.bed.closure import GRANULAR, GRANULAR_NAMES, GranularClosure, granular_record, load_granular
 from pdjax.bed.granular import LIFT_COEFFICIENT
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
@@ -51,7 +51,8 @@ def host_damping():
     """Structural damping of the filled beam's modes 1–6: the empty drilled beam's (Table 3), capped
     at the smallest visible filled measurement of each mode (module docstring)."""
     measured = np.array(list(paper.table4("experiment").values()))
-    empty = np.asarray(paper_beam().structural_damping(SETTINGS["num_modes"]), float)
+    with jax.ensure_compile_time_eval():  # constants, also when asked for inside a traced function
+        empty = np.asarray(paper_beam().structural_damping(SETTINGS["num_modes"]), float)
     host = np.minimum(empty[:5], measured.min(axis=0))
     return np.concatenate([host, empty[5:]])
 
@@ -78,7 +79,7 @@ def _bounds(name):
     return math.log(GRANULAR[name]["lower"]), math.log(GRANULAR[name]["upper"])
 
 
-def _to_closure(theta):
+def to_closure(theta):
     """θ → closure: each parameter log-uniformly inside its pre-fixed range, by a logistic map."""
     values = []
     for t, n in zip(theta, GRANULAR_NAMES):
@@ -89,7 +90,7 @@ def _to_closure(theta):
     return GranularClosure(*values)
 
 
-def _to_theta(closure):
+def to_theta(closure):
     out = []
     for n in GRANULAR_NAMES:
         lo, hi = _bounds(n)
@@ -123,7 +124,7 @@ def _functions():
         return jax.vmap(one)(diameters, packings)
 
     def residuals(theta, diameters, packings, measured, sigma, force_rms):
-        z = predict(_to_closure(theta), diameters, packings, force_rms)
+        z = predict(to_closure(theta), diameters, packings, force_rms)
         return ((jnp.log10(jnp.clip(z, 1e-5, 0.5)) - jnp.log10(measured)) / sigma).ravel()
 
     jac = jax.jit(lambda theta, *data: (residuals(theta, *data), jax.jacfwd(residuals)(theta, *data)))
@@ -157,7 +158,7 @@ def fit(keys=None, start=None, steps=8, force_rms=TEST_LEVEL_N, progress=None):
     data = (jnp.array([k[0] * 1e-3 for k in keys]), jnp.array([float(k[1]) for k in keys]), jnp.asarray(measured),
             jnp.asarray(log_sigma(measured)), jnp.asarray(force_rms, jnp.float64))
     jac = _functions()[1]
-    theta = _to_theta(default_start() if start is None else start)
+    theta = to_theta(default_start() if start is None else start)
     clock, damp = time.time(), 1e-2
     r, j = jac(theta, *data)
     loss = float(jnp.mean(r**2))
@@ -177,7 +178,7 @@ def fit(keys=None, start=None, steps=8, force_rms=TEST_LEVEL_N, progress=None):
             break
     dof = max(r.size - theta.size, 1)
     covariance = float(jnp.sum(r**2)) / dof * np.linalg.pinv(np.asarray(j.T @ j))
-    return _to_closure(theta), theta, covariance, loss
+    return to_closure(theta), theta, covariance, loss
 
 
 def leave_one_out(closure, steps=6, force_rms=TEST_LEVEL_N, progress=None):
@@ -191,6 +192,12 @@ def leave_one_out(closure, steps=6, force_rms=TEST_LEVEL_N, progress=None):
         if progress is not None:
             progress(i + 1, len(keys), left)
     return out
+
+
+def shipped_covariance():
+    """θ of the shipped granular closure (``to_theta``) and its Laplace covariance in θ, the
+    record's ``covariance`` (4 × 4): what ``calibration.delta_std`` propagates into a prediction."""
+    return to_theta(load_granular()), jnp.asarray(granular_record()["covariance"], jnp.float64)
 
 
 def parameters_record(closure, theta, covariance):
@@ -231,6 +238,7 @@ def run(out="pdjax/data/granular.json", steps=8, force_rms=TEST_LEVEL_N, progres
         "model_sigma": MODEL_SIGMA,
         "lift_coefficient": LIFT_COEFFICIENT,
         "parameters": parameters_record(closure, theta, covariance),
+        "covariance": np.asarray(covariance).tolist(),  # in θ (``to_theta``), for ``shipped_covariance``
         "loss": loss,
         "score": paper.score({k: [float(z) for z in zeta[i]] for i, k in enumerate(keys)}),
         "predictions": [[*k, [float(z) for z in zeta[i]]] for i, k in enumerate(keys)],

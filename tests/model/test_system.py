@@ -126,7 +126,8 @@ def test_empty_structure_is_the_modal_frf(specimen):
         assert float(jnp.max(jnp.abs(h[j] - ha) / jnp.abs(ha))) < specimen.frf_rtol, j
     n = specimen.resolved
     zeta = linear_damping(sys, modes=n, measurement=specimen.point).zeta
-    np.testing.assert_allclose(np.asarray(zeta), np.asarray(sys.zeta[r:r + n]), rtol=2e-3)
+    # the half-power fit reads the other modes' tails too: 0.2-0.3 % at ζ = 0.001 on the plate
+    np.testing.assert_allclose(np.asarray(zeta), np.asarray(sys.zeta[r:r + n]), rtol=3e-3)
 
 
 @over("beam", "plate-partial", slow=("plate-partial",))

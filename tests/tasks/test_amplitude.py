@@ -130,11 +130,11 @@ def test_saturated_fit_step_stays_inside_every_range():
     from pdjax.tasks import closure_fit
 
     for sign in (1.0, -1.0):
-        closure = closure_fit._to_closure(sign * jnp.array([60.0, -60.0, 60.0, -60.0]))
+        closure = closure_fit.to_closure(sign * jnp.array([60.0, -60.0, 60.0, -60.0]))
         for name in GRANULAR_NAMES:
             value = float(getattr(closure, name))
             assert GRANULAR[name]["lower"] < value < GRANULAR[name]["upper"], (name, value)
-        assert np.all(np.isfinite(np.asarray(closure_fit._to_theta(closure))))
+        assert np.all(np.isfinite(np.asarray(closure_fit.to_theta(closure))))
 
 
 def test_shipped_closure_record_reproduces():
@@ -159,3 +159,35 @@ def test_damping_granular_bad_combinations(capsys, argv, words):
     assert cli.main(["damping", *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and all(w in err for w in words), err
+
+
+@pytest.mark.slow
+def test_damping_granular_carries_the_fits_uncertainty(capsys):
+    """``damping --closure granular``: ζ is the fit's own prediction of the paper's beam (0.5 mm,
+    Θ = 1) and ``zeta_std`` the record's covariance (in θ) propagated by the delta method, equal
+    to central differences of the fit's prediction in θ pushed through the same covariance; the
+    record's 1σ per parameter follows from that covariance."""
+    import json
+
+    import jax.numpy as jnp
+
+    from pdjax.bed.closure import granular_record, load_granular
+    from pdjax.tasks import closure_fit
+
+    assert cli.main(["damping", "--closure", "granular", "--diameter-mm", "0.5", "--packing", "1.0", "--json"]) == 0
+    modes = json.loads(capsys.readouterr().out)["modes"]
+    theta, covariance = closure_fit.shipped_covariance()
+    zeta = closure_fit.predict(load_granular(), [(0.5, 1.0)])[0]
+    # (the command places its search bands on this system's resonances, the fit on the empty beam's: mode 5 moves 5e-4)
+    np.testing.assert_allclose([m["zeta"] for m in modes], zeta, rtol=1e-3)
+    step = 1e-3
+    jac = np.stack([(closure_fit.predict(closure_fit.to_closure(theta + step * e), [(0.5, 1.0)])[0]
+                     - closure_fit.predict(closure_fit.to_closure(theta - step * e), [(0.5, 1.0)])[0]) / (2 * step)
+                    for e in jnp.eye(theta.shape[0])])
+    expected = np.sqrt(np.einsum("ik,ij,jk->k", jac, np.asarray(covariance), jac))
+    std = np.array([m["zeta_std"] for m in modes])
+    assert np.all(std > 0) and np.all(std < 2 * zeta)
+    np.testing.assert_allclose(std, expected, rtol=2e-2)
+    record = closure_fit.parameters_record(load_granular(), theta, np.asarray(covariance))
+    for name, p in granular_record()["parameters"].items():
+        assert p["std"] == pytest.approx(record[name]["std"], rel=1e-6), name
