@@ -209,7 +209,7 @@ def _plate_csv(path, record):
     buf, w = result_csv(record)
     best = record["optimum"]
     name = record["objective"]["name"]
-    nx = record["problem"].get("x_holes", 4)
+    nx = record["problem"]["x_holes"]
     labels = [f"x{i}" for i in range(nx)] + [f"y{i}" for i in range(len(record["problem"]["laterals_m"]) - nx)]
     for key, unit in (("diameter", "m"), ("packing", ""), ("fill_start", "m"), ("fill_end", "m"),
                       ("mass_scale", "")):
