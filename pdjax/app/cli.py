@@ -92,15 +92,14 @@ def _system(args, bed, closure=None, structure=None):
         from pdjax.bed.closure import load_granular
         from pdjax.tasks.closure_fit import specimen_kwargs
 
-        kwargs = {**specimen_kwargs(args.structure if args.specimen is None else "user", args.num_modes,
-                                    load_granular() if closure is None else closure), "structure": structure}
+        kwargs = specimen_kwargs(args.structure if args.specimen is None else "user", args.num_modes,
+                                 load_granular() if closure is None else closure)
     elif closure is not None:
-        kwargs = {**closure.parameters(), "structure": structure}
+        kwargs = closure.parameters()
     if args.specimen is not None:  # a structure file's (--config)
-        kwargs.pop("structure", None)
         return args.specimen.system(bed, args.num_modes, **kwargs)
     return paper.specimen_system(args.structure, bed, args.num_modes, getattr(args, "arrangement", None),
-                                 getattr(args, "partial_fraction", None), **kwargs)
+                                 getattr(args, "partial_fraction", None), structure=structure, **kwargs)
 
 
 def _protocol(args):
