@@ -378,11 +378,14 @@ def _rotation_counts(count, ends):
 
 
 def _family(x, plate: Plate, count, ends, length):
-    """The deflection's and the rotations' 1-D functions at ``x``: a dict of (functions, *x.shape)."""
+    """The deflection's and (Mindlin) the rotations' 1-D functions at ``x``: a dict of
+    (functions, *x.shape)."""
     w, dw, ddw = beam_basis(x, length, count, ends)
-    layer = plate.thickness / math.sqrt(12.0 * SHEAR_COEFFICIENT)
-    n, dn, t, dt = rotation_basis(x, length, count, ends, layer)
-    return {"w": w, "dw": dw, "ddw": ddw, "n": n, "dn": dn, "t": t, "dt": dt}
+    family = {"w": w, "dw": dw, "ddw": ddw}
+    if plate.theory == "mindlin":
+        layer = plate.thickness / math.sqrt(12.0 * SHEAR_COEFFICIENT)
+        family.update(zip(("n", "dn", "t", "dt"), rotation_basis(x, length, count, ends, layer)))
+    return family
 
 
 def _grams(values, weights=None):
