@@ -14,12 +14,15 @@ JSON fields (``--json OUT``; a Markdown table goes to OUT with ``.md``):
   ``single`` (compile_s, run_s: one design's ζ modes 1–5 at points #1–#3),
   ``sweep`` (configurations, predictions, compile_s, run_s: the Table-4 sweep),
   ``gradient`` (forward_s, gradient_s, medians of 7 alternated calls, ratio: reverse-mode
-  ∂/∂(d, Θ, closure) of Σ log ζ on the design route; ``lu_route``: the same on the LU route),
+  ∂/∂(d, Θ, closure) of Σ log ζ on the design route; forward_block_s, gradient_block_s,
+  ratio_blocks: the same, each timed in a block of its own; ``lu_route``: the same on the LU route),
   ``memory`` (peak temporary bytes of the sweep's gradient with and without
   ``jax.checkpoint`` per configuration, from XLA's ``memory_analysis``, and run times),
   ``numpy`` (per port: s_per_design, speed ratios, max differences; ``best_straightforward``,
   the fastest of the loop/vectorised/condensed_loop ports, which the target uses),
-  ``time_domain`` (steps_per_s, sim_s_per_wall_s, reference ratio, agreement) and
+  ``time_domain`` (steps_per_s, sim_s_per_wall_s, reference ratio, agreement),
+  ``cli`` (bare_jax_s, and per command ``damping`` — full mode also ``damping_granular`` —
+  cold_s, warm_s, warm_over_bare_jax: fresh processes, an empty then a populated cache) and
   ``scaling`` (rows of designs, chunk, run_s, s_per_design);
 * ``targets`` {name: {target, value, met}}.
 """
@@ -30,7 +33,9 @@ import math
 import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -291,7 +296,10 @@ def bench_gradient(closure, problem, repeat=7):
             t, (_, (gx, gc)) = _timed(grad, x, closure, repeat=1, warmup=0)
             grad_times.append(t)
         fwd_s, grad_s = statistics.median(fwd_times), statistics.median(grad_times)
+        block_fwd, _ = _timed(fwd, x, closure, repeat=repeat, warmup=0)  # each in a block of its own
+        block_grad, _ = _timed(grad, x, closure, repeat=repeat, warmup=0)
         figures = {"forward_s": fwd_s, "gradient_compile_s": compile_s, "gradient_s": grad_s, "ratio": grad_s / fwd_s,
+                   "forward_block_s": block_fwd, "gradient_block_s": block_grad, "ratio_blocks": block_grad / block_fwd,
                    "value": float(value), "d_diameter": float(gx[0]), "d_packing": float(gx[1]),
                    "d_closure": {n: float(getattr(gc, n)) for n in calibration.NAMES}}
         if spectral:
@@ -401,6 +409,44 @@ def bench_time_domain(closure, quick):
             "agreement_max_rel_diff": max(agree["rel_diff"].values()), "load_average": load_average()}
 
 
+#: The bare-JAX baseline of the command line's figures: import JAX and run one tiny computation.
+BARE_JAX = "import jax, jax.numpy as jnp; jnp.ones(3).sum().block_until_ready()"
+
+
+def _wall(argv, env):
+    start = time.perf_counter()
+    run = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=900)
+    if run.returncode:
+        raise RuntimeError(f"{' '.join(argv[1:])} failed: {run.stderr.strip()[-500:]}")
+    return time.perf_counter() - start
+
+
+def bench_cli(quick):
+    """Wall time of ``pdjax damping --json`` (``python -m pdjax.app.cli``) in fresh processes:
+    cold (an empty cache folder: tracing, export and compilation) and warm (the same folder
+    again: the ahead-of-time entry and its stored executable), beside the bare-JAX baseline
+    ``BARE_JAX``, all in this run; medians of ``repeat`` warm and bare runs. Full mode adds
+    ``--closure granular``."""
+    repeat = 1 if quick else 3
+    commands = {"damping": ["damping", "--json"]}
+    if not quick:
+        commands["damping_granular"] = ["damping", "--closure", "granular", "--json"]
+    out = {"command": "python -m pdjax.app.cli damping --json (the pdjax console script runs the same main)",
+           "bare_jax": BARE_JAX, "repeat": repeat}
+    out["bare_jax_s"] = statistics.median(_wall([sys.executable, "-c", BARE_JAX], dict(os.environ))
+                                          for _ in range(repeat))
+    with tempfile.TemporaryDirectory() as folder:
+        for name, args in commands.items():
+            env = {k: v for k, v in os.environ.items() if k != "PDJAX_NO_CACHE"}
+            env["PDJAX_CACHE_DIR"] = os.path.join(folder, name)
+            argv = [sys.executable, "-m", "pdjax.app.cli", *args]
+            cold = _wall(argv, env)
+            warm = statistics.median(_wall(argv, env) for _ in range(repeat))
+            out[name] = {"cold_s": cold, "warm_s": warm, "warm_over_bare_jax": warm / out["bare_jax_s"]}
+    out["load_average"] = load_average()
+    return out
+
+
 def bench_scaling(closure, problem, sizes, chunk):
     rng = np.random.default_rng(0)
     rows = []
@@ -437,6 +483,8 @@ def run(quick=False, say=None):
     results["numpy"] = bench_numpy(closure, full_problem, results["sweep"], results["single"], quick)
     say("time-domain route and its solve_ivp reference ...")
     results["time_domain"] = bench_time_domain(closure, quick)
+    say("command line: cold and warm pdjax damping against bare JAX ...")
+    results["cli"] = bench_cli(quick)
     sizes = (1, 8) if quick else (1, 8, 64, 512)
     say(f"batched scaling over {sizes} designs ...")
     results["scaling"] = bench_scaling(closure, problem, sizes, chunk=8)
@@ -452,7 +500,10 @@ def targets(results):
     t = {"sweep_after_compile_s": {"target": "< 60", "value": results["sweep"]["run_s"]},
          "gradient_over_forward": {"target": "<= 4", "value": results["gradient"]["ratio"]},
          "numpy_port_over_pdjax_single": {"target": ">= 20", "value": best["ratio_vs_pdjax_single"]},
-         "numpy_port_over_pdjax_sweep": {"target": ">= 20", "value": best["ratio_vs_pdjax_sweep"]}}
+         "numpy_port_over_pdjax_sweep": {"target": ">= 20", "value": best["ratio_vs_pdjax_sweep"]},
+         "gradient_over_forward_blocks": {"target": "<= 3", "value": results["gradient"]["ratio_blocks"]},
+         "cli_warm_over_bare_jax": {"target": "<= 3", "value": results["cli"]["damping"]["warm_over_bare_jax"]},
+         "cli_cold_s": {"target": "< 15", "value": results["cli"]["damping"]["cold_s"]}}
     for v in t.values():
         op, bound = v["target"].split()
         v["met"] = bool({"<": v["value"] < float(bound), "<=": v["value"] <= float(bound),
@@ -476,7 +527,7 @@ def markdown(record):
         f"{w['compile_s']:.2f} s / {w['run_s']:.3f} s", "sweep")
     for name, v in (("", g), (", LU route", g["lu_route"])):
         row(f"gradient / forward (one design{name})", f"{v['gradient_s'] * 1e3:.1f} / {v['forward_s'] * 1e3:.1f} ms = "
-            f"{v['ratio']:.2f}x", "gradient")
+            f"{v['ratio']:.2f}x alternated, {v['ratio_blocks']:.2f}x in blocks", "gradient")
     row(f"sweep gradient peak temp memory, plain / checkpoint ({m['configurations']} configs)",
         f"{m['plain']['temp_bytes'] / 2**20:.1f} / {m['checkpoint']['temp_bytes'] / 2**20:.1f} MiB "
         f"(run {m['plain']['run_s']:.2f} / {m['checkpoint']['run_s']:.2f} s)", "memory")
@@ -493,6 +544,13 @@ def markdown(record):
             f"(agreement {td['agreement_max_rel_diff']:.1e})", "time_domain")
     else:
         lines.append(f"| time domain | {td['skipped']} | |")
+    c = r["cli"]
+    for name in ("damping", "damping_granular"):
+        if name in c:
+            flag = " --closure granular" if name.endswith("granular") else ""
+            row(f"pdjax damping{flag}: cold / warm (bare JAX {c['bare_jax_s']:.2f} s)",
+                f"{c[name]['cold_s']:.1f} s / {c[name]['warm_s']:.2f} s = {c[name]['warm_over_bare_jax']:.1f}x bare",
+                "cli")
     for x in r["scaling"]["rows"]:
         lines.append(f"| {x['designs']} designs (chunk {x['chunk']}, {r['scaling']['devices']} device(s)) | "
                      f"{x['run_s']:.3f} s ({x['s_per_design'] * 1e3:.1f} ms/design) | "

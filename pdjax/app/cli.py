@@ -3,6 +3,7 @@
 import argparse
 import json
 import math
+import os
 import sys
 
 
@@ -146,15 +147,11 @@ def _resolve_structure(args):
 
 
 def _damping(args):
-    import equinox as eqx
     import numpy as np
 
-    from pdjax import io, paper
+    from pdjax import io
     from pdjax._validate import check_range
-    from pdjax.model.bands import resonances, search_bands
-    from pdjax.model.excitation import FORCE_RANGE
-    from pdjax.model.response import damping
-    from pdjax.tasks.calibration import SETTINGS
+    from pdjax.model.excitation import FORCE_RANGE, PAPER_FORCE_RMS, TEST_FORCE_RMS
 
     _resolve_structure(args)
     if args.out is not None:
@@ -167,51 +164,35 @@ def _damping(args):
         raise PdjaxInputError("--uncalibrated applies to --closure contact only")
     if args.force_rms is not None:
         level = args.force_rms
-    else:
-        from pdjax.tasks.closure_fit import TEST_LEVEL_N
-
-        level = TEST_LEVEL_N if granular else SETTINGS["force_rms_n"]
+    else:  # each closure's own (closure_fit.TEST_LEVEL_N, calibration.SETTINGS)
+        level = PAPER_FORCE_RMS if granular else TEST_FORCE_RMS
     check_range(level, "--force-rms", *FORCE_RANGE, unit="N RMS")
     protocol = _protocol(args)
     count = protocol.reported_modes
     check_range(args.num_modes, "--num-modes", count, protocol.max_modes)
-    system = _system(args, bed)
     point = protocol.default_point if args.point is None else args.point
-    bands = search_bands(system, count, protocol.band_rule)
     zeta_std = None  # the fitted closure's, on the linear route
     if args.route == "linear":
-        # one compiled function (cached between runs), not hundreds of eager op compilations
-        from pdjax.tasks.closure_fit import SETTINGS as GRANULAR_SETTINGS
-
-        iterations = GRANULAR_SETTINGS["iterations"] if granular else 4
-        if args.uncalibrated:
-            result = eqx.filter_jit(damping)(system, "linear", count, point - 1, bands, force_rms=level,
-                                             iterations=iterations)
-        else:  # with the fitted closure's uncertainty, by the delta method (docs/MODEL.md §13, §18)
-            from pdjax.tasks import calibration, closure_fit
-
-            specimen = paper.specimen(args.structure) if args.specimen is None else None  # concrete: checks run
-            to_closure = closure_fit.to_closure if granular else calibration.from_unconstrained
-
-            def run(theta):
-                sys_theta = _system(args, bed, to_closure(theta), specimen)
-                out = damping(sys_theta, "linear", count, point - 1, bands, force_rms=level, iterations=iterations)
-                return out.zeta, out
-
-            theta, covariance = (closure_fit if granular else calibration).shipped_covariance()
-
-            def damping_with_std(t):  # (its name is the compilation cache's entry)
-                return calibration.delta_std(run, t, covariance, has_aux=True)
-
-            _, zeta_std, result = eqx.filter_jit(damping_with_std)(theta)
+        result, zeta_std, record = _linear_damping(args, bed, level, count, point)
+        particle_mass, coupled = record["particle_mass_kg"], np.asarray(record["resonances_hz"])
+        bands = tuple(tuple(b) for b in record["bands"])
     else:
+        from pdjax.model.bands import resonances, search_bands
+        from pdjax.model.response import damping
+
+        system = _system(args, bed)
+        bands = search_bands(system, count, protocol.band_rule)
+        particle_mass, coupled = float(system.particle_mass), np.sort(resonances(system, count))
         if not args.json:
             print(f"simulating the paper's {args.structure}, {args.diameter_mm} mm {args.material}, packing "
                   f"{args.packing}: {args.method} excitation, {args.averages} averages at {args.resolution_hz} Hz ...",
                   file=sys.stderr)
         result = damping(system, "frf", count, point - 1, bands, force_rms=level, resolution_hz=args.resolution_hz,
                          averages=args.averages, method=args.method, peak=args.peak, seed=args.seed)
-    f, z = (np.asarray(a) for a in result)
+    f, z = np.asarray(result.frequency_hz), np.asarray(result.zeta)
+    if not np.all(np.isfinite(np.asarray(result.frf))):  # a traced check failed as NaN (cache on)
+        raise RuntimeError("the linearised solve failed: its response is not finite (rerun with --no-cache "
+                           "for the failing check's own message)")
     weight = None if result.point_weight is None else np.asarray(result.point_weight)
     zeta_std = None if zeta_std is None else np.asarray(zeta_std)
     route = result.route
@@ -225,10 +206,10 @@ def _damping(args):
                  "(refine --resolution-hz)")
         raise RuntimeError(f"{where} {cause}")
     # an unresolved mode (merged into the spheres' hump) reports its undamped coupled resonance, zeta null
-    f = np.where(np.isfinite(f), f, np.sort(resonances(system, count)))
+    f = np.where(np.isfinite(f), f, coupled)
     out = {
         "structure": args.structure, "diameter_mm": args.diameter_mm, "packing": args.packing,
-        "particle_mass_kg": float(system.particle_mass),
+        "particle_mass_kg": particle_mass,
         "modes": [{"mode": k + 1, "frequency_hz": float(f[k]), "zeta": float(z[k]) if np.isfinite(z[k]) else None,
                    "zeta_std": None if zeta_std is None or not np.isfinite(zeta_std[k]) else float(zeta_std[k]),
                    "point_weight": None if weight is None else float(weight[k])} for k in range(len(z))],
@@ -276,6 +257,75 @@ def _frf_csv(path, freqs, h, coherence=None):
     for i in range(h.shape[0]):
         columns += [h[i].real, h[i].imag] + ([coherence[i]] if coherence is not None else [])
     io.write_csv(path, ["frequency_hz"] + [f"{n}_point{i + 1}" for i in range(h.shape[0]) for n in names], columns)
+
+
+def _linear_damping(args, bed, level, count, point):
+    """``damping``'s linear route as one compiled function of the closure's parameters θ, with
+    the fitted closure's ζ std by the delta method (docs/MODEL.md §13, §18; none for
+    ``--uncalibrated``). With the cache on it is exported ahead of time (``pdjax.app.aot``):
+    a repeat of the command loads it instead of tracing it. **Returns** ``(result, zeta_std
+    or None, record)``: the result with a ``Damping``'s fields, the record with the concrete
+    values built around it (``bands``, ``particle_mass_kg``, ``resonances_hz``: the coupled
+    ones, for an unresolved mode; ``theta``: the closure's parameters)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from pdjax.app import aot, cache
+
+    def result(out):  # the fields a Damping has that the command reads
+        return SimpleNamespace(**out["damping"], coherences=None, route="linear"), out["zeta_std"]
+
+    stem = None
+    if cache.active() is not None:
+        options = {k: v for k, v in vars(args).items() if k not in ("func", "specimen", "out", "json", "no_cache")}
+        if args.specimen is not None:
+            options["structure_file"] = args.specimen.table
+        stem = aot.entry(cache.active(), "damping", options)
+        hit = aot.load(stem)
+        if hit is not None:
+            record, exported = hit
+            return *result(exported.call(np.asarray(record["theta"]))), record
+
+    from pdjax import paper
+    from pdjax.model.bands import resonances, search_bands
+    from pdjax.model.response import damping
+    from pdjax.tasks import calibration, closure_fit
+
+    granular = args.closure == "granular"
+    if args.uncalibrated:
+        theta, covariance = np.zeros(0), None
+    else:
+        theta, covariance = (closure_fit if granular else calibration).shipped_covariance()
+    system = _system(args, bed)
+    bands = search_bands(system, count, _protocol(args).band_rule)
+    record = {"bands": [list(map(float, b)) for b in bands], "particle_mass_kg": float(system.particle_mass),
+              "resonances_hz": np.sort(resonances(system, count)).tolist(), "theta": np.asarray(theta).tolist()}
+    iterations = closure_fit.SETTINGS["iterations"] if granular else 4
+    specimen = paper.specimen(args.structure) if args.specimen is None else None  # concrete: checks run
+    to_closure = closure_fit.to_closure if granular else calibration.from_unconstrained
+
+    def run(t):
+        sys_t = system if args.uncalibrated else _system(args, bed, to_closure(t), specimen)
+        out = damping(sys_t, "linear", count, point - 1, bands, force_rms=level, iterations=iterations)
+        return out.zeta, out
+
+    def damping_with_std(t):  # (its name is the compilation cache's entry)
+        if covariance is None:
+            zeta_std, result = None, run(t)[1]
+        else:
+            _, zeta_std, result = calibration.delta_std(run, t, covariance, has_aux=True)
+        fields = {k: getattr(result, k) for k in ("frequency_hz", "zeta", "freqs", "frf", "point_weight", "frfs")}
+        return {"damping": fields, "zeta_std": zeta_std}
+
+    exported = None if stem is None else aot.save(stem, record, damping_with_std, theta)
+    if exported is None:
+        import equinox as eqx
+
+        out = eqx.filter_jit(damping_with_std)(theta)
+    else:
+        out = exported.call(theta)
+    return *result(out), record
 
 
 def _damping_outputs(args, result, out):
@@ -1036,8 +1086,14 @@ def main(argv=None):
         return 0
     import contextlib
 
-    from pdjax._validate import traced_checks_as
     from pdjax.app import cache
+
+    if _cacheable_library_checks(args) and not cache.disabled(args.no_cache) and "equinox" not in sys.modules:
+        # the libraries' own run-time checks (lineax's solves in the fixed point's implicit
+        # derivative) fail as NaN too, so the executable has no host callback and is cached;
+        # equinox reads this once, when imported (a failed solve is caught below, in _damping)
+        os.environ.setdefault("EQX_ON_ERROR", "nan")
+    from pdjax._validate import traced_checks_as
 
     try:
         # with the cache on, no host callbacks (cannot be cached): for this command only
@@ -1057,6 +1113,13 @@ def main(argv=None):
         print(f"pdjax {args.command}: error: {message}", file=sys.stderr)
         return 2
     return 0
+
+
+def _cacheable_library_checks(args):
+    """True for the command whose compiled function is worth caching with the libraries' checks
+    as NaN: ``damping`` on the linear route (it reports a non-finite response as a failed
+    solve, ``_damping``)."""
+    return args.command == "damping" and getattr(args, "route", None) == "linear"
 
 
 def _first_meaningful_line(text):

@@ -19,7 +19,6 @@ See docs/MODEL.md, "Granular pressure", for the comparison of the three.
 
 import math
 
-import diffrax
 import jax.numpy as jnp
 
 from pdjax._smooth import safe_sqrt
@@ -84,6 +83,8 @@ def integrate_pressure_ode(surface_depth, radius, bulk_density, wall_friction, p
     singular coefficient at h = 0 and h = 2R. **Returns** ``(depth, pressure)``, ``num``
     points each, from h0 to 2R, in m and Pa.
     """
+    import diffrax  # (here: a reference integration; importing diffrax costs ~0.1 s)
+
     k = pressure_coefficient * wall_friction
     phi0 = _angle(surface_depth, radius)
     phis = phi0 + (math.pi - phi0) * jnp.linspace(0.0, 1.0, num)

@@ -15,9 +15,12 @@ from jaxtyping import Array, Float
 
 from pdjax._validate import check_range
 
-#: The modelled test's level: random force RMS over 0–``TEST_BAND_HZ``, N. The paper gives
-#: none; at this level the beds stay seated (docs/MODEL.md §13), and the calibration holds.
+#: The contact closure's level: random force RMS over 0–``TEST_BAND_HZ``, N. It was
+#: calibrated here, where the beds stay seated (docs/MODEL.md §13), and holds only here.
 TEST_FORCE_RMS = 0.5
+#: The paper's test level (its §7.1, "an excitation force amplitude of 10 N"), read as the
+#: random force's RMS over 0–``TEST_BAND_HZ``, N: the granular closure's (docs/MODEL.md §18).
+PAPER_FORCE_RMS = 10.0
 TEST_BAND_HZ = 6400.0
 #: Force levels the command line accepts (random RMS or peak), N: from a tap to a large shaker.
 FORCE_RANGE = (1e-3, 1e3)

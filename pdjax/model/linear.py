@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from pdjax import _linalg
-from pdjax._validate import concrete
+from pdjax._validate import concrete, error_if
 from pdjax.bed import granular
 from pdjax.bed.impact import resting_contact
 from pdjax.model.excitation import TEST_BAND_HZ, TEST_FORCE_RMS
@@ -312,9 +312,14 @@ def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
     y0 = jax.lax.stop_gradient(update(start, None)[0])
     # then to the fixed point, differentiated by the implicit function theorem (optimistix);
     # ``iterations`` bounds the passes (a solve that does not converge raises)
+    # (checked by pdjax's own traced check, not optimistix's ``throw``: under the CLI's
+    # ``traced_checks_as("nan")`` it then needs no host callback and the executable is cacheable)
     sol = optx.fixed_point(update, optx.FixedPointIteration(rtol=FIXED_POINT_RTOL, atol=1e-9, damp=0.3), y0,
-                           has_aux=True, max_steps=iterations, adjoint=optx.ImplicitAdjoint())
-    y, (sigma_bed, sigma_wall) = sol.value, sol.aux
+                           has_aux=True, max_steps=iterations, adjoint=optx.ImplicitAdjoint(), throw=False)
+    y = error_if(sol.value, sol.result != optx.RESULTS.successful,
+                 f"the bed's fixed point did not converge in iterations = {iterations} passes (rtol "
+                 f"{FIXED_POINT_RTOL}); raise iterations")
+    sigma_bed, sigma_wall = sol.aux
     state = (jnp.exp(y[0]), y[1], jnp.exp(y[2]), jnp.exp(y[3]))
     return solve(w, state), (node_impedance(w, state[0])[0], state[1], state[2], sigma_bed, sigma_wall, state[3])
 

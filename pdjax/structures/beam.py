@@ -14,7 +14,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
-from scipy.optimize import brentq
 
 from pdjax._validate import PdjaxInputError, check_range, concrete
 from pdjax.bed.material import STEEL, Material
@@ -68,6 +67,8 @@ def beam_functions(ends, count):
     first of φ, φ′, φ″ not zero at x = 0 is positive. The roots of the end conditions'
     determinant are bracketed on a fine grid and refined by Brent's method (to 1e-13).
     **Returns** ``(roots (count,), coefficients (count, 4))``, NumPy."""
+    from scipy.optimize import brentq  # (here: importing scipy.optimize costs ~0.2 s)
+
     def det(big):
         return np.linalg.det(_end_matrix(big, ends))
 

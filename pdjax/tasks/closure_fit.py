@@ -31,13 +31,14 @@ from pdjax.bed.closure import GRANULAR, GRANULAR_NAMES, GranularClosure, granula
 from pdjax.bed.granular import LIFT_COEFFICIENT
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
+from pdjax.model.excitation import PAPER_FORCE_RMS
 from pdjax.model.response import linear_damping
 from pdjax.model.system import modal_system
 from pdjax.paper.specimens import SOLID_BEAM_FREQUENCIES_HZ, paper_beam
 from pdjax.tasks.calibration import beam_bands
 
 #: The paper's test level (§7.1), read as the random force's RMS over 0–6.4 kHz, N.
-TEST_LEVEL_N = 10.0
+TEST_LEVEL_N = PAPER_FORCE_RMS
 #: Spectral line spacing assumed for the paper's analyser: 6.4 kHz over 3200 lines, Hz.
 LINE_SPACING_HZ = 2.0
 #: Model error assumed in log10 ζ when weighting the residuals (the accuracy aimed at).

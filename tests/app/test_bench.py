@@ -19,9 +19,9 @@ from pdjax.app.cli import main
 
 ROOT = str(helpers.ROOT)
 SECTIONS = {"single": {"compile_s", "run_s"}, "sweep": {"configurations", "predictions", "compile_s", "run_s"},
-            "gradient": {"forward_s", "gradient_s", "ratio", "lu_route"}, "memory": {"plain", "checkpoint"},
-            "numpy": {*PORTS, "best_straightforward"},
-            "time_domain": set(), "scaling": {"rows"}}
+            "gradient": {"forward_s", "gradient_s", "ratio", "ratio_blocks", "lu_route"},
+            "memory": {"plain", "checkpoint"}, "numpy": {*PORTS, "best_straightforward"},
+            "time_domain": set(), "cli": {"bare_jax_s", "damping"}, "scaling": {"rows"}}
 
 
 def test_cache_dir_location(monkeypatch):
@@ -76,15 +76,27 @@ def test_cli_cache_is_used_and_switched_off(tmp_path):
     first = _cli(args, {"PDJAX_CACHE_DIR": str(used)})
     assert first.returncode == 0, first.stderr[-2000:]
     names = os.listdir(used)
-    # the calibrated route's compiled function is stored: no host callback blocks it
-    assert any(n.startswith("jit_damping") for n in names), names
-    assert any(n.startswith("jit__assemble") for n in names), names
-    second = _cli(args, {"PDJAX_CACHE_DIR": str(used)})
+    # the calibrated route is exported ahead of time (pdjax.app.aot) and its executable stored:
+    # no host callback blocks either
+    entries = [n for n in names if n.startswith("damping-") and n.endswith(".jaxexport")]
+    assert len(entries) == 1, names
+    assert any(n.startswith("jit_call_exported") for n in names), names
+    second = _cli(args, {"PDJAX_CACHE_DIR": str(used)})  # from the entry, not traced
     assert second.returncode == 0
-    z1, z2 = ([m["zeta"] for m in json.loads(r.stdout)["modes"]] for r in (first, second))
-    assert z1 == z2
-    assert _cli(["--no-cache", *args], {"PDJAX_CACHE_DIR": str(off)}).returncode == 0
+    assert sorted(os.listdir(used)) == sorted(names)  # nothing new was made
+    with open(used / entries[0], "r+b") as f:  # a damaged entry is rebuilt, not used
+        f.truncate(100)
+    third = _cli(args, {"PDJAX_CACHE_DIR": str(used)})
+    assert third.returncode == 0 and (used / entries[0]).stat().st_size > 100
+    plain = _cli(["--no-cache", *args], {"PDJAX_CACHE_DIR": str(off)})
+    assert plain.returncode == 0
     assert not off.exists() or not os.listdir(off)
+    records = [json.loads(r.stdout) for r in (first, second, third, plain)]
+    assert all(r == records[0] for r in records[1:3])  # the whole output, provenance included
+    for key in ("zeta", "zeta_std", "frequency_hz"):
+        assert np.allclose([m[key] for m in records[3]["modes"]], [m[key] for m in records[0]["modes"]],
+                           rtol=1e-10, atol=0)
+    assert records[3]["particle_mass_kg"] == records[0]["particle_mass_kg"]
 
 
 def test_cli_keeps_clear_errors_with_the_cache_on(tmp_path):
@@ -101,7 +113,7 @@ def test_bench_quick_writes_the_documented_json(tmp_path, capsys):
     assert {"cpu_model", "cores", "jax", "devices"} <= set(record["machine"])
     for section, fields in SECTIONS.items():
         assert fields <= set(record["results"][section]), section
-    for section in ("single", "sweep", "gradient", "memory", "numpy", "time_domain"):
+    for section in ("single", "sweep", "gradient", "memory", "numpy", "time_domain", "cli"):
         assert len(record["results"][section]["load_average"]) == 3
     assert record["results"]["sweep"]["predictions"] == 27
     for port in PORTS:  # the ports give the same numbers
@@ -111,7 +123,12 @@ def test_bench_quick_writes_the_documented_json(tmp_path, capsys):
     assert [r["designs"] for r in record["results"]["scaling"]["rows"]] == [1, 8]
     assert all(r["finite"] for r in record["results"]["scaling"]["rows"])
     assert {"target", "value", "met"} <= set(record["targets"]["gradient_over_forward"])
+    cli = record["results"]["cli"]  # fresh processes: the cold run traces and compiles, the warm one loads
+    assert 0 < cli["bare_jax_s"] < cli["damping"]["warm_s"] < cli["damping"]["cold_s"]
+    assert cli["damping"]["warm_over_bare_jax"] == pytest.approx(cli["damping"]["warm_s"] / cli["bare_jax_s"])
+    assert {"cli_warm_over_bare_jax", "cli_cold_s", "gradient_over_forward_blocks"} <= set(record["targets"])
     g = record["results"]["gradient"]  # both routes differentiate the same objective
+    assert g["ratio_blocks"] == pytest.approx(g["gradient_block_s"] / g["forward_block_s"])
     for name in ("value", "d_diameter", "d_packing"):
         assert abs(g[name] / g["lu_route"][name] - 1) < 1e-7, (name, g[name], g["lu_route"][name])
     table = (tmp_path / "bench.md").read_text()

@@ -54,6 +54,18 @@ def test_fixed_point_converged_and_bed_lifts_at_the_paper_level(beam, bands):
     assert float(jnp.max(quiet["lifted"])) < 1e-3
 
 
+def test_a_fixed_point_that_does_not_converge_fails_clearly(beam, bands):
+    """Two passes are not enough at 10 N: the solve raises naming ``iterations``, or, under
+    ``traced_checks_as("nan")`` (the CLI with its cache on: no host callback), gives NaN."""
+    from pdjax._validate import traced_checks_as
+
+    bed = ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0)
+    with pytest.raises(Exception, match="did not converge in iterations = 2"):
+        jax.block_until_ready(_zeta(beam, bands, bed, iterations=2))
+    with traced_checks_as("nan"):
+        assert bool(jnp.all(jnp.isnan(_zeta(beam, bands, bed, iterations=2))))
+
+
 def test_dissipation_balances_input_power(beam, bands):
     """Power in = power out: the random force's mean input power Re Σ S_F v̄_q·φ_F equals the sum of
     the structural, shear and bed dissipation of ``linear_response`` (lines over the whole band)."""
