@@ -371,7 +371,7 @@ def bench_numpy(closure, problem, sweep, single, quick):
 
 def _bench_simulate_module():
     """benchmarks/bench_simulate.py of the source tree (its solve_ivp reference), or None."""
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_simulate.py"
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_simulate.py"  # pdjax/app/ → the tree
     if not path.exists():
         return None
     spec = importlib.util.spec_from_file_location("pdjax_bench_simulate", path)

@@ -14,6 +14,7 @@ g = δ̃/(δ̃ + w) keeps the damping term from acting ahead of contact (``conta
 
 
 import functools
+import json
 import math
 
 import equinox as eqx
@@ -33,7 +34,20 @@ CONTACT_SMOOTHING = 1e-11
 
 @functools.cache
 def restitution_table(num=80):
-    """e(α) for the dimensionless Tsuji impact, by RK4 (numpy; ~1 s, run once on first use)."""
+    """e(α) for the dimensionless Tsuji impact at ``num`` values of α: 0, then log-spaced
+    1e-3–3. The default table is read from ``pdjax/data/restitution.json`` (written by
+    ``integrate_restitution``, which a test reruns), others integrated."""
+    if num == 80:
+        from importlib import resources
+
+        table = json.loads(resources.files("pdjax").joinpath("data/restitution.json").read_text())
+        return np.asarray(table["alpha"]), np.asarray(table["restitution"])
+    return integrate_restitution(num)
+
+
+def integrate_restitution(num=80):
+    """e(α) for the dimensionless Tsuji impact x'' = −max(x^{3/2} + α x^{1/4} x', 0) from
+    x = 0, x' = 1: the rebound speed, by RK4 (numpy; ~1 s)."""
     alpha = np.concatenate([[0.0], np.geomspace(1e-3, 3.0, num - 1)])
     dt = 2e-4
     x = np.zeros_like(alpha)

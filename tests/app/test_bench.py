@@ -21,7 +21,8 @@ ROOT = str(helpers.ROOT)
 SECTIONS = {"single": {"compile_s", "run_s"}, "sweep": {"configurations", "predictions", "compile_s", "run_s"},
             "gradient": {"forward_s", "gradient_s", "ratio", "ratio_blocks", "lu_route"},
             "memory": {"plain", "checkpoint"}, "numpy": {*PORTS, "best_straightforward"},
-            "time_domain": set(), "cli": {"bare_jax_s", "damping"}, "scaling": {"rows"}}
+            "time_domain": {"steps_per_s", "sim_s_per_wall_s"}, "cli": {"bare_jax_s", "damping"},
+            "scaling": {"rows"}}
 
 
 def test_cache_dir_location(monkeypatch):

@@ -203,3 +203,14 @@ def test_bad_restitution_raises(e):
             call()
         msg = str(info.value)
         assert "restitution e" in msg and f"= {e:g} " in msg and ", 1]" in msg
+
+
+def test_the_shipped_restitution_table_is_the_integration():
+    """``pdjax/data/restitution.json`` (read by ``restitution_table``, to spare every process the
+    1 s RK4 run) is what ``integrate_restitution`` gives, to the last bit; e falls from 1 at α = 0."""
+    from pdjax.bed.impact import integrate_restitution, restitution_table
+
+    alpha, e = restitution_table()
+    alpha_i, e_i = integrate_restitution(80)
+    assert np.array_equal(alpha, alpha_i) and np.array_equal(e, e_i)
+    assert e[0] == 1.0 and np.all(np.diff(e) < 0) and 0.0 < e[-1] < 0.5
