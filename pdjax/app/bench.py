@@ -21,8 +21,10 @@ JSON fields (``--json OUT``; a Markdown table goes to OUT with ``.md``):
   ``numpy`` (per port: s_per_design, speed ratios, max differences; ``best_straightforward``,
   the fastest of the loop/vectorised/condensed_loop ports, which the target uses),
   ``time_domain`` (steps_per_s, sim_s_per_wall_s, reference ratio, agreement),
-  ``cli`` (bare_jax_s, and per command ``damping`` — full mode also ``damping_granular`` —
-  cold_s, warm_s, warm_over_bare_jax: fresh processes, an empty then a populated cache) and
+  ``granular`` (full mode: the granular closure's Table-4 sweep_run_s and its gradient's
+  ratio_blocks, see ``bench_granular``), ``cli`` (bare_jax_s, and per command ``damping``
+  — full mode also ``damping_granular`` — cold_s, warm_s, warm_over_bare_jax: fresh
+  processes, an empty then a populated cache) and
   ``scaling`` (rows of designs, chunk, run_s, s_per_design);
 * ``targets`` {name: {target, value, met}}.
 """
@@ -409,6 +411,45 @@ def bench_time_domain(closure, quick):
             "agreement_max_rel_diff": max(agree["rel_diff"].values()), "load_average": load_average()}
 
 
+def bench_granular(quick):
+    """The amplitude-dependent linear route (granular closure at the paper's 10 N, the fitted
+    parameters, ``closure_fit``'s settings): the Table-4 sweep (9 configurations, ζ modes 1–5
+    at point #1, one vmapped call) after compile, and one design's ∂(Σ log ζ)/∂θ by reverse
+    mode through the fixed point's implicit derivative against its forward, each timed in a
+    block of its own. Full mode only (minutes)."""
+    if quick:
+        return {"skipped": "full mode only (one forward solve takes seconds)", "load_average": load_average()}
+    from pdjax.bed.closure import load_granular
+    from pdjax.tasks import closure_fit
+
+    predict = closure_fit._functions()[0]
+    level = jnp.asarray(closure_fit.TEST_LEVEL_N)
+    d = jnp.array([k[0] * 1e-3 for k in scale.TABLE4_KEYS])
+    p = jnp.array([k[1] for k in scale.TABLE4_KEYS])
+    closure = load_granular()
+    start = time.perf_counter()
+    jax.block_until_ready(predict(closure, d, p, level))
+    compile_s = time.perf_counter() - start
+    run_s, _ = _timed(predict, closure, d, p, level, repeat=1, warmup=0)
+    theta = closure_fit.to_theta(closure)
+    one_d, one_p = d[-1:], p[-1:]  # 0.5 mm, Θ = 1
+
+    def objective(t):
+        return jnp.sum(jnp.log(predict(closure_fit.to_closure(t), one_d, one_p, level)))
+
+    fwd, grad = jax.jit(objective), jax.jit(jax.value_and_grad(objective))
+    for fn in (fwd, grad):
+        jax.block_until_ready(fn(theta))
+    forward_s, _ = _timed(fwd, theta, repeat=2, warmup=0)
+    gradient_s, _ = _timed(grad, theta, repeat=2, warmup=0)
+    return {"definition": "granular closure at 10 N RMS: Table-4 sweep = 9 configurations x zeta modes 1-5 at point "
+                          "#1 (vmap); gradient: reverse-mode d(sum log zeta)/d theta of (0.5 mm, 1.0), forward and "
+                          "gradient each timed in a block of its own",
+            "configurations": len(scale.TABLE4_KEYS), "sweep_compile_s": compile_s, "sweep_run_s": run_s,
+            "forward_block_s": forward_s, "gradient_block_s": gradient_s, "ratio_blocks": gradient_s / forward_s,
+            "load_average": load_average()}
+
+
 #: The bare-JAX baseline of the command line's figures: import JAX and run one tiny computation.
 BARE_JAX = "import jax, jax.numpy as jnp; jnp.ones(3).sum().block_until_ready()"
 
@@ -483,6 +524,8 @@ def run(quick=False, say=None):
     results["numpy"] = bench_numpy(closure, full_problem, results["sweep"], results["single"], quick)
     say("time-domain route and its solve_ivp reference ...")
     results["time_domain"] = bench_time_domain(closure, quick)
+    say("granular closure: Table-4 sweep and gradient ...")
+    results["granular"] = bench_granular(quick)
     say("command line: cold and warm pdjax damping against bare JAX ...")
     results["cli"] = bench_cli(quick)
     sizes = (1, 8) if quick else (1, 8, 64, 512)
@@ -504,6 +547,9 @@ def targets(results):
          "gradient_over_forward_blocks": {"target": "<= 3", "value": results["gradient"]["ratio_blocks"]},
          "cli_warm_over_bare_jax": {"target": "<= 3", "value": results["cli"]["damping"]["warm_over_bare_jax"]},
          "cli_cold_s": {"target": "< 15", "value": results["cli"]["damping"]["cold_s"]}}
+    if "skipped" not in results["granular"]:
+        t["granular_sweep_after_compile_s"] = {"target": "<= 1", "value": results["granular"]["sweep_run_s"]}
+        t["granular_gradient_over_forward_blocks"] = {"target": "<= 3", "value": results["granular"]["ratio_blocks"]}
     for v in t.values():
         op, bound = v["target"].split()
         v["met"] = bool({"<": v["value"] < float(bound), "<=": v["value"] <= float(bound),
@@ -544,6 +590,12 @@ def markdown(record):
             f"(agreement {td['agreement_max_rel_diff']:.1e})", "time_domain")
     else:
         lines.append(f"| time domain | {td['skipped']} | |")
+    gr = r["granular"]
+    if "skipped" not in gr:
+        row("granular closure, 10 N: Table-4 sweep (9 configurations): compile / run",
+            f"{gr['sweep_compile_s']:.1f} s / {gr['sweep_run_s']:.1f} s", "granular")
+        row("granular closure: gradient / forward in blocks (one design)",
+            f"{gr['gradient_block_s']:.2f} / {gr['forward_block_s']:.2f} s = {gr['ratio_blocks']:.2f}x", "granular")
     c = r["cli"]
     for name in ("damping", "damping_granular"):
         if name in c:
