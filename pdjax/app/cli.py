@@ -310,7 +310,7 @@ def _linear_damping(args, bed, level, count, point):
         out = damping(sys_t, "linear", count, point - 1, bands, force_rms=level, iterations=iterations)
         return out.zeta, out
 
-    def damping_with_std(t):  # (its name is the compilation cache's entry)
+    def damping_with_std(t):
         if covariance is None:
             zeta_std, result = None, run(t)[1]
         else:
