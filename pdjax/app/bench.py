@@ -422,8 +422,7 @@ def bench_granular(quick):
     from pdjax.bed.closure import load_granular
     from pdjax.tasks import closure_fit
 
-    predict = closure_fit._functions()[0]
-    level = jnp.asarray(closure_fit.TEST_LEVEL_N)
+    predict, level = closure_fit.predict_arrays, closure_fit.TEST_LEVEL_N
     d = jnp.array([k[0] * 1e-3 for k in scale.TABLE4_KEYS])
     p = jnp.array([k[1] for k in scale.TABLE4_KEYS])
     closure = load_granular()

@@ -132,13 +132,19 @@ def _functions():
     return jax.jit(predict), jac
 
 
+def predict_arrays(closure: GranularClosure, diameters, packings, force_rms=TEST_LEVEL_N):
+    """``predict`` on arrays of diameters (m) and Θ: ζ (n, 5), compiled once per shape and
+    traceable (``jit``, ``grad`` through the fixed point's implicit derivative)."""
+    return _functions()[0](closure, diameters, packings, jnp.asarray(force_rms, jnp.float64))
+
+
 def predict(closure: GranularClosure, keys, force_rms=TEST_LEVEL_N):
     """ζ of modes 1–5, (len(keys), 5), of the paper's beam with WC beds ``keys`` =
     [(diameter_mm, Θ), …] under ``closure`` at ``force_rms`` N (the fit's host damping)."""
     keys = list(keys)
     d = jnp.array([k[0] * 1e-3 for k in keys])
     p = jnp.array([float(k[1]) for k in keys])
-    return np.asarray(_functions()[0](closure, d, p, jnp.asarray(force_rms, jnp.float64)))
+    return np.asarray(predict_arrays(closure, d, p, force_rms))
 
 
 def default_start():
