@@ -50,21 +50,17 @@ def disabled(flag=False):
     return bool(flag) or os.environ.get("PDJAX_NO_CACHE", "") not in ("", "0")
 
 
-#: The folder ``enable`` switched on last in this process (None: off).
-_ACTIVE = None
-
-
 def active():
-    """The cache folder in use (``enable``'s last result), or None."""
-    return _ACTIVE
+    """The cache folder JAX uses now (what ``enable`` set up), or None."""
+    import jax
+
+    return jax.config.jax_compilation_cache_dir if jax.config.jax_enable_compilation_cache else None
 
 
 def enable(no_cache=False):
     """Switch the persistent cache on (unless ``disabled(no_cache)``); **returns** its folder
     or None. Call before the first compilation; it imports jax. With a folder, trace under
     ``traced_checks_as("nan")`` for the executables to be cached."""
-    global _ACTIVE
-    _ACTIVE = None
     if disabled(no_cache):
         import jax
 
@@ -84,5 +80,4 @@ def enable(no_cache=False):
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    _ACTIVE = path
     return path

@@ -312,10 +312,10 @@ def _linear_damping(args, bed, level, count, point):
 
     def damping_with_std(t):
         if covariance is None:
-            zeta_std, result = None, run(t)[1]
+            zeta_std, damped = None, run(t)[1]
         else:
-            _, zeta_std, result = calibration.delta_std(run, t, covariance, has_aux=True)
-        fields = {k: getattr(result, k) for k in ("frequency_hz", "zeta", "freqs", "frf", "point_weight", "frfs")}
+            _, zeta_std, damped = calibration.delta_std(run, t, covariance, has_aux=True)
+        fields = {k: getattr(damped, k) for k in ("frequency_hz", "zeta", "freqs", "frf", "point_weight", "frfs")}
         return {"damping": fields, "zeta_std": zeta_std}
 
     exported = None if stem is None else aot.save(stem, record, damping_with_std, theta)

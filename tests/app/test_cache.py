@@ -44,7 +44,9 @@ def test_a_usable_cache_folder_is_enabled(monkeypatch, tmp_path, restore_jax_cac
     monkeypatch.setenv("PDJAX_CACHE_DIR", str(tmp_path / "c" / "jax"))
     assert cache.enable() == str(tmp_path / "c" / "jax")
     assert jax.config.jax_compilation_cache_dir == str(tmp_path / "c" / "jax")
+    assert cache.active() == str(tmp_path / "c" / "jax")  # where the command line's entries go
     assert stat.S_IMODE((tmp_path / "c").stat().st_mode) == 0o700
+    assert cache.enable(no_cache=True) is None and cache.active() is None
 
 
 def test_a_read_only_cache_folder_falls_back_with_one_warning(capsys, monkeypatch, tmp_path,
