@@ -114,16 +114,44 @@ def seated_mass(w, heights, fractions, speeds, loss, base=None):
     column mass of the contact layer the column stands on, ``wall_layer_stiffness``) each
     column sits on that spring: S_i β_i/(β_i − ω² S_i). Complex: 1 at ω → 0, Im ≤ 0
     (passive), resonant where kh = π/2, 3π/2, … (the columns' quarter-wave modes) and, on a
-    soft base, where the column's mass bounces on it."""
+    soft base, where the column's mass bounces on it. ``column_phases`` then
+    ``seated_mass_at``: a caller at many losses on fixed lines computes the phases once."""
     w = jnp.asarray(w)[..., None]
+    return seated_mass_at(w, column_phases(w, heights, speeds), fractions, loss, base)
+
+
+def column_phases(w, heights, speeds):
+    """The columns' undamped phases φ = ωh/c (0 for an empty column) with sin 2φ and cos 2φ,
+    at ``w`` (rad/s) broadcast against ``heights`` (m) and ``speeds`` (m/s): what
+    ``seated_mass_at`` needs of the lines, whatever the loss."""
     moving = heights > 0
-    z = jnp.where(moving, w * heights / jnp.where(moving, speeds, 1.0), 0.0) * (1.0 - 0.5j / loss)
-    small = jnp.abs(z) < 1e-4
-    zs = jnp.where(small, 1.0, z)
-    ratio = jnp.where(small, 1.0 + z**2 / 3.0, jnp.tan(zs) / zs)
-    if base is not None:
-        ratio = ratio * base / (base - w**2 * ratio)
-    return jnp.sum(fractions * ratio, axis=-1)
+    phase = w * jnp.where(moving, heights / jnp.where(moving, speeds, 1.0), 0.0)
+    return phase, jnp.sin(2.0 * phase), jnp.cos(2.0 * phase)
+
+
+def seated_mass_at(w, phases, fractions, loss, base=None):
+    """``seated_mass`` at ``w`` (rad/s, broadcast against the columns) from its
+    ``column_phases``: with z = φ(1 − iε), ε = 1/(2Q), y = φε,
+    tan z = (sin 2φ sech 2y − i tanh 2y)/(cos 2φ sech 2y + 1) (bounded for every y; a pole
+    only at y = 0, cos 2φ = −1) and 1/z = (1 + iε)/(φ(1 + ε²)), in real arithmetic: an exp
+    and an expm1 per column and line instead of a complex tangent and complex divisions (equal
+    to ~1e-15, ~2× faster)."""
+    phase, sin2, cos2 = phases
+    eps = 0.5 / loss
+    y = phase * eps
+    e2 = jnp.exp(-2.0 * y)
+    m4 = -jnp.expm1(-4.0 * y)  # 1 − e^{−4y}, exact at small y
+    sech, tanh = 2.0 * e2 / (2.0 - m4), m4 / (2.0 - m4)  # of 2y
+    live = phase > 0  # an empty column, or ω = 0: S = 1
+    scale = 1.0 / (jnp.where(live, phase, 1.0) * (1.0 + eps**2) * (cos2 * sech + 1.0))
+    real = jnp.where(live, (sin2 * sech + eps * tanh) * scale, 1.0)
+    imag = jnp.where(live, (eps * sin2 * sech - tanh) * scale, 0.0)
+    if base is not None:  # S β/(β − ω²S) = S β (β − ω²S̄)/|β − ω²S|²
+        w2 = w**2
+        den_r, den_i = base - w2 * real, -w2 * imag
+        gain = base / (den_r**2 + den_i**2)
+        real, imag = gain * (real * den_r + imag * den_i), gain * (imag * den_r - real * den_i)
+    return jnp.sum(fractions * real, axis=-1) + 1j * jnp.sum(fractions * imag, axis=-1)
 
 
 def wall_layer_stiffness(bed: ParticleBed, wall: Material, heights, cohesion, wall_softness, gravity=GRAVITY):

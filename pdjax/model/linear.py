@@ -21,6 +21,8 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+import lineax as lx
 import optimistix as optx
 
 from pdjax import _linalg
@@ -191,21 +193,34 @@ def _stick_response(sys, w, base, force, weight, iterations):
 #: closure's fixed point.
 FIXED_POINT_RTOL = 1e-6
 
+#: The fixed point's derivative: the implicit function theorem's linear solve (I − ∂f/∂y)
+#: by matrix-free GMRES, a product with the pass's Jacobian per iteration, instead of
+#: materialising that Jacobian (one tangent per unknown, ~70): the reverse-mode gradient of
+#: the Table-4 objective costs half as much, equal to ~1e-15 (docs/MODEL.md §16). The pass is a
+#: contraction (~0.5 per pass at 10 N), so I − ∂f/∂y is well conditioned; a solve that fails
+#: raises, or gives NaN under ``traced_checks_as("nan")``.
+FIXED_POINT_ADJOINT = optx.ImplicitAdjoint(linear_solver=lx.GMRES(rtol=1e-10, atol=1e-14, restart=40,
+                                                                  stagnation_iters=40))
 
-def bed_impedance(sys: ModalSystem, w, lifted, coupling, loss):
+
+def bed_impedance(sys: ModalSystem, w, lifted, coupling, loss, seated=None):
     """Force per wall velocity (N·s/m) of each granular bed element at the lines ``w`` (rad/s),
     (lines, spheres): (1 − χ) iωm M(ω)/m seated + χ Z_lift lifted (``pdjax.bed.granular``),
     with ``lifted`` χ, the lifted bed's ``coupling`` dashpot (N·s/m) and the seated bed's
-    quality factor ``loss`` Q, each per element."""
+    quality factor ``loss`` Q, each per element; ``seated``: M(ω)/m if already computed."""
     m = sys.sphere_mass[None]
-    return ((1.0 - lifted)[None] * 1j * w[:, None] * m * _seated(sys, w, loss)
+    seated = _seated(sys, w, loss) if seated is None else seated
+    return ((1.0 - lifted)[None] * 1j * w[:, None] * m * seated
             + lifted[None] * granular.maxwell_impedance(w[:, None], m, coupling[None]))
 
 
-def _seated(sys, w, loss):
-    """M(ω)/m of each element, (lines, spheres), at per-element quality factors ``loss``."""
-    return granular.seated_mass(w[:, None], sys.column_height[None], sys.column_fraction[None], sys.column_speed[None],
-                                loss[None, :, None], sys.column_base[None])
+def _seated(sys, w, loss, phases=None):
+    """M(ω)/m of each element, (lines, spheres), at per-element quality factors ``loss``;
+    ``phases``: the lines' ``granular.column_phases`` if already computed."""
+    w = w[:, None, None]
+    if phases is None:
+        phases = granular.column_phases(w, sys.column_height[None], sys.column_speed[None])
+    return granular.seated_mass_at(w, phases, sys.column_fraction[None], loss[None, :, None], sys.column_base[None])
 
 
 def granular_response(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TEST_BAND_HZ, iterations=1024):
@@ -227,15 +242,37 @@ def bed_statistics(sys: ModalSystem, freqs, force_rms=TEST_FORCE_RMS, band_hz=TE
     return granular_response(sys, freqs, force_rms, band_hz, iterations)[1]
 
 
-def statistics_lines(w, band_hz):
-    """Lines (rad/s) over the whole force band 0–``band_hz`` at the spacing of ``w``: the
-    quadrature of the response statistics of the granular closure (the lines of a damping
-    fit cover only the modes' search bands). ``w`` itself when it is traced."""
-    w_np = concrete(w)
-    if w_np is None or concrete(band_hz) is None:
-        return w
-    step = float(w_np[1] - w_np[0])
-    return jnp.arange(0.5 * step, 2.0 * math.pi * float(band_hz), step)
+#: Relative spacing δ of the statistics lines (``statistics_lines``).
+STATISTICS_SPACING = 0.0025
+
+#: Frequency (Hz) below which the statistics lines are evenly spaced, at δ times it.
+STATISTICS_FLOOR_HZ = 20.0
+
+
+def statistics_lines(band_hz, spacing=STATISTICS_SPACING, floor_hz=STATISTICS_FLOOR_HZ):
+    """Lines (rad/s) over the whole force band 0–``band_hz`` and their quadrature weights Δω
+    (rad/s), each (lines,), constants whatever is traced: the quadrature of the response
+    statistics of the granular closure (the lines of a damping fit cover only the modes' search
+    bands). Relative spacing δ = ``spacing`` above ``floor_hz`` f₀, even spacing δf₀ below: the
+    midpoints in u of equal cells on ω = ω₀ sinh(δu), dω/du = δ√(ω₀² + ω²), weighted by their
+    cells' widths, which sum to the band. The midpoint rule on a resonance of half-width ζω at spacing δω errs by
+    ~2 exp(−2πζ/δ): δ = 0.0025 integrates every resonance of ζ ≥ 0.004 above f₀ to ~1e-4
+    (2585 lines to 6.4 kHz; an even 1 Hz grid, 6400 lines, errs by 11 % at ζ = 0.003 and
+    150 Hz; docs/MODEL.md §18). ``spacing`` 0: that even grid at f₀ × 0.05."""
+    band = concrete(band_hz)
+    if band is None:
+        raise ValueError("band_hz (the force band) must be a concrete number, not traced")
+    delta, base, top = float(spacing), 2.0 * math.pi * float(floor_hz), 2.0 * math.pi * float(band)
+    if delta == 0.0:
+        h = 0.05 * base
+        lines = np.arange(0.5 * h, top, h)
+        return jnp.asarray(lines), jnp.full(lines.shape, h)
+    span = math.asinh(top / base) / delta  # u at the band's top
+    count = max(int(math.ceil(span)), 2)
+    edges = base * np.sinh(delta * span / count * np.arange(count + 1))  # cells of equal width in u
+    edges[-1] = top
+    middle = base * np.sinh(delta * span / count * (np.arange(count) + 0.5))
+    return jnp.asarray(middle), jnp.asarray(np.diff(edges))
 
 
 def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
@@ -252,8 +289,8 @@ def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
     with the layers' stick stiffness T/δ_y (``sys.stick_length``, always set for a granular
     system; ``shear``: the nodes' modal impedance s²Z, lines × nodes)."""
     psi, phi, n, s = sys.psi_shear, sys.phi_spheres, sys.num_modes, sys.layer_spacing
-    stats = statistics_lines(w, band_hz)
-    weight = psd * (stats[1] - stats[0])
+    stats, weight = statistics_lines(band_hz)
+    weight = psd * weight[:, None]  # (lines, 1)
     limit = sys.shear_weight / s  # the Coulomb sliders' force T per node, N
 
     def node_impedance(lines, c):  # s²·(iωc in series with the stick spring k = T/δ_y), (lines, nodes)
@@ -261,9 +298,9 @@ def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
         split = _slider_share(iwc, sys.stick_length, limit)
         return s[None] ** 2 * iwc * split, jnp.abs(split) ** 2
 
-    def solve(lines, state):
+    def solve(lines, state, seated=None):
         c_shear, lifted, coupling, loss = state
-        z = bed_impedance(sys, lines, lifted, coupling, loss)
+        z = bed_impedance(sys, lines, lifted, coupling, loss, seated)
         dyn = (_modal_sum(phi, 1j * lines[:, None] * z) + _modal_sum(psi, node_impedance(lines, c_shear)[0])
                + jnp.diag(sys.omega**2)[None] - lines[:, None, None] ** 2 * jnp.eye(n)[None]
                + 1j * lines[:, None, None] * structural[None])
@@ -272,23 +309,25 @@ def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
         return _linalg.solve(dyn, rhs, plain=True)
 
     mass = sys.sphere_mass
+    phases = granular.column_phases(stats[:, None, None], sys.column_height[None], sys.column_speed[None])  # once, for all passes
     stuck = 1e3 * limit / sys.stick_length / stats[0]  # a slider's dashpot where its node is a spring to 1e-3
 
     def update(y, _):
         """One pass: the statistics of the response under the linearisation ``y`` = (ln c_shear, χ,
         ln coupling, ln Q) and the linearisation they give; aux (σ_bed, σ_wall)."""
         state = (jnp.exp(y[0]), y[1], jnp.exp(y[2]), jnp.exp(y[3]))
-        x = solve(stats, state)
+        seated = _seated(sys, stats, state[3], phases)  # the pass's costliest term: computed once
+        x = solve(stats, state, seated)
         u = x @ phi  # wall displacement at each element per unit force
         wall = stats[:, None] ** 4 * jnp.abs(u) ** 2
-        sigma_wall = jnp.sqrt(weight * jnp.sum(wall, axis=0))
+        sigma_wall = jnp.sqrt(jnp.sum(weight * wall, axis=0))
         # the bed lifts when its contact force would turn tensile: wall motion above the seated
         # bed's own resonance, which does not reach the bed, does not lift it
-        sigma_bed = jnp.sqrt(weight * jnp.sum(jnp.abs(_seated(sys, stats, state[3])) ** 2 * wall, axis=0))
+        sigma_bed = jnp.sqrt(jnp.sum(weight * jnp.abs(seated) ** 2 * wall, axis=0))
         lifted = granular.lifted_fraction(sigma_bed, sys.lift_threshold)
         iwm = 1j * stats[:, None] * mass[None]
         share = jnp.abs(iwm / (state[2][None] + iwm)) ** 2  # |v_rel / v_wall|²
-        sigma_rel = jnp.sqrt(weight * jnp.sum(stats[:, None] ** 2 * jnp.abs(u) ** 2 * share, axis=0))
+        sigma_rel = jnp.sqrt(jnp.sum(weight * stats[:, None] ** 2 * jnp.abs(u) ** 2 * share, axis=0))
         # a bed that follows the wall, and a slider that sticks, have a dashpot that grows without
         # bound as the level falls (their relative rates vanish with it): each is capped, smoothly,
         # where it is rigid to 1e-3 over the band (c/m = 1e3 ω_top; ωc = 1e3 k at the lowest line)
@@ -298,7 +337,7 @@ def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
         if psi.shape[1]:
             rate = s[None] * ((stats[:, None] * x) @ psi)  # slip rate per unit force, up to the factor i
             slider = node_impedance(stats, state[0])[1]  # |slider rate / slip rate|²
-            sigma = jnp.sqrt(weight * jnp.sum(slider * jnp.abs(rate) ** 2, axis=0))
+            sigma = jnp.sqrt(jnp.sum(weight * slider * jnp.abs(rate) ** 2, axis=0))
             c_shear = _harmonic_cap(limit * math.sqrt(2.0 / math.pi) / (sigma + 1e-300), stuck)
         loss = granular.seated_loss(sigma_bed, sys.column_loss, sys.gravity)
         return (jnp.log(c_shear), lifted, jnp.log(coupling), jnp.log(loss)), (sigma_bed, sigma_wall)
@@ -315,7 +354,7 @@ def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
     # (checked by pdjax's own traced check, not optimistix's ``throw``: under the CLI's
     # ``traced_checks_as("nan")`` it then needs no host callback and the executable is cacheable)
     sol = optx.fixed_point(update, optx.FixedPointIteration(rtol=FIXED_POINT_RTOL, atol=1e-9, damp=0.3), y0,
-                           has_aux=True, max_steps=iterations, adjoint=optx.ImplicitAdjoint(), throw=False)
+                           has_aux=True, max_steps=iterations, adjoint=FIXED_POINT_ADJOINT, throw=False)
     y = error_if(sol.value, sol.result != optx.RESULTS.successful,
                  f"the bed's fixed point did not converge in iterations = {iterations} passes (rtol "
                  f"{FIXED_POINT_RTOL}); raise iterations")

@@ -110,10 +110,12 @@ def system(closure: GranularClosure, structure, beds, **kwargs):
 
 @functools.cache
 def _functions():
-    """Jitted predictions and residual Jacobian on the paper's beam, built once."""
-    beam = paper_beam()
-    bands = beam_bands(beam)
-    zeta = jnp.asarray(host_damping())
+    """Jitted predictions and residual Jacobian on the paper's beam, built once (constants, also
+    when first asked for inside a traced function)."""
+    with jax.ensure_compile_time_eval():
+        beam = paper_beam()
+        bands = beam_bands(beam)
+        zeta = jnp.asarray(host_damping())
 
     def predict(closure, diameters, packings, force_rms):
         def one(d, p):

@@ -60,6 +60,35 @@ def test_seated_mass_gradient_finite_and_matches_differences(packing):
             assert g == pytest.approx(fd, rel=2e-2, abs=1e-6)
 
 
+def test_seated_mass_equals_the_complex_tangent_it_rewrites():
+    """``seated_mass``'s real-arithmetic tan z/z (and its base spring) equals the direct complex
+    Σ f tan(z)/z β/(β − ω² tan(z)/z) by ``jnp.tan`` to 1e-10 (both are ill-conditioned beside a
+    lossless pole) over phases 1e-7–40 rad (past many
+    quarter-wave resonances), Q from 0.5 (critically damped) to 1e12 (lossless), with an empty
+    column; and so does its derivative in Q and in the speeds."""
+    h = jnp.array([0.0, 1e-3, 3e-3, 6e-3])
+    f = jnp.array([0.1, 0.2, 0.3, 0.4])
+    c = jnp.array([50.0, 60.0, 80.0, 90.0])
+    base = (2 * math.pi * jnp.array([1.0, 3000.0, 5000.0, 8000.0])) ** 2
+    w = 2 * math.pi * jnp.geomspace(1e-3, 2e5, 2001)
+
+    def direct(w, c, q, base):
+        z = w[:, None] * h / jnp.where(h > 0, c, 1.0) * (1.0 - 0.5j / q)
+        zs = jnp.where(h > 0, z, 1.0)
+        s = jnp.where(h > 0, jnp.tan(zs) / zs, 1.0)
+        return jnp.sum(f * s * base / (base - w[:, None] ** 2 * s), axis=-1)
+
+    for q in (0.5, 3.0, 50.0, 1e12):
+        ours = granular.seated_mass(w, h, f, c, q, base)
+        ref = direct(w, c, q, base)
+        assert float(jnp.max(jnp.abs(ours - ref) / jnp.abs(ref))) < 1e-10, q
+        for arg in (2, 3) if q < 1e6 else (2,):  # d/dc (the speeds: softness), d/dQ (the loss; ~0 if lossless)
+            pick = (lambda fn: lambda c, q: jnp.sum(jnp.abs(fn(c, q)) ** 2))
+            ours_g = jax.grad(pick(lambda c, q: granular.seated_mass(w[::50], h, f, c, q, base)), arg - 2)(c, q)
+            ref_g = jax.grad(pick(lambda c, q: direct(w[::50], c, q, base)), arg - 2)(c, q)
+            assert jnp.allclose(ours_g, ref_g, rtol=1e-9, atol=0.0), (q, arg)
+
+
 def test_seated_mass_limits_passivity_and_modal_expansion():
     """tan(z)/z → 1 at ω → 0; Im ≤ 0 (the bed only absorbs) over 0–20 kHz; and below the first
     resonance the lossless value equals the sum of the quarter-wave oscillators of ``seated_modes``."""

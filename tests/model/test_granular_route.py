@@ -11,7 +11,7 @@ from pdjax.bed.closure import GranularClosure
 from pdjax.bed.material import TUNGSTEN_CARBIDE, Material
 from pdjax.bed.packing import ParticleBed
 from pdjax.model.bands import mode_bands
-from pdjax.model.linear import bed_statistics, linear_frf, linear_response, modal_response
+from pdjax.model.linear import bed_statistics, linear_frf, linear_response, modal_response, statistics_lines
 from pdjax.model.response import linear_damping
 from pdjax.model.system import modal_system
 
@@ -37,6 +37,42 @@ def test_massless_bed_gives_the_host_damping(beam, bands):
     zeta = _zeta(beam, bands, ParticleBed(feather, 0.5e-3, 1.0))
     host = beam.structural_damping(MODES)
     assert jnp.allclose(zeta, host, rtol=0.03)
+
+
+def test_statistics_lines_cover_the_band_and_integrate_a_light_resonance():
+    """The statistics' quadrature covers 0–6.4 kHz exactly and integrates a single resonance
+    of ζ = 0.004 (lighter than any Table-4 mode) at 40 Hz, 150 Hz and 2.5 kHz to 1e-3 of the
+    analytic ∫₀^∞ |1/(ω₀² − ω² + 2iζω₀ω)|² dω = π/(4ζω₀³) (the tail above the band is
+    < 1e-4 of it); an even 1 Hz grid and a four times coarser relative spacing do not."""
+    lines, weights = statistics_lines(6400.0)
+    top = 2.0 * math.pi * 6400.0
+    assert float(jnp.sum(weights)) == pytest.approx(top, rel=1e-12)
+    assert 0.0 < float(lines[0]) and float(lines[-1]) < top and bool(jnp.all(jnp.diff(lines) > 0))
+
+    def error(f0, lines, weights, zeta=0.004):
+        w0 = 2.0 * math.pi * f0
+        quadrature = jnp.sum(weights / jnp.abs(w0**2 - lines**2 + 2j * zeta * w0 * lines) ** 2)
+        return abs(float(quadrature) / (math.pi / (4.0 * zeta * w0**3)) - 1.0)
+
+    for f0 in (40.0, 150.0, 2500.0):
+        assert error(f0, lines, weights) < 1e-3, f0
+    assert error(2500.0, *statistics_lines(6400.0, spacing=0.01)) > 1e-2
+    assert error(150.0, *statistics_lines(6400.0, spacing=0.0, floor_hz=20.0)) > 1e-2  # 1 Hz lines
+
+
+def test_statistics_are_the_same_traced_or_not(beam, bands):
+    """The statistics lines are constants of the force band, not the fit's lines: the bed's
+    converged state is the same computed eagerly and under ``jit`` (where the fit's lines are
+    traced), and the same whichever lines the fit asks for."""
+    sys = modal_system(beam, ParticleBed(TUNGSTEN_CARBIDE, 0.5e-3, 1.0), num_modes=MODES, spheres_per_hole=2,
+                       granular=CLOSURE)
+    freqs = jnp.arange(0.5 * bands[0][0], bands[1][-1], 1.0)
+    eager = bed_statistics(sys, freqs, 10.0, 6400.0, 256)
+    traced = jax.jit(lambda s, f: bed_statistics(s, f, 10.0, 6400.0, 256))(sys, freqs)
+    other = bed_statistics(sys, freqs[::7], 10.0, 6400.0, 256)
+    for key in ("wall_acceleration", "bed_acceleration", "lifted", "loss"):
+        assert jnp.allclose(traced[key], eager[key], rtol=1e-9, atol=0.0), key
+        assert jnp.allclose(other[key], eager[key], rtol=1e-9, atol=0.0), key
 
 
 def test_fixed_point_converged_and_bed_lifts_at_the_paper_level(beam, bands):
@@ -86,9 +122,11 @@ def test_gradient_matches_finite_differences(beam, bands):
     step by ~1e-3 of itself where a line enters its fit; the FRF itself is smooth.)"""
     bed = ParticleBed(TUNGSTEN_CARBIDE, 0.1e-3, 0.9)
     names = ("softness", "micro_slip", "cohesion", "wall_softness")
-    x0 = jnp.array([0.3, 5.0, 30.0, 0.01])
+    # micro-slip 0.05, not CLOSURE's 5: there the seated loss sits at its cap 1/Q = 2 over the
+    # whole band (Γ_rms ~ 10) and its derivative vanishes to round-off
+    x0 = jnp.array([0.3, 0.05, 30.0, 0.01])
     lo, hi = bands[0][2], bands[1][2]
-    freqs = jnp.arange(lo, hi, 4.0)  # 4 Hz lines: the statistics' quadrature too (1600 lines to 6.4 kHz)
+    freqs = jnp.arange(lo, hi, 4.0)  # the fit's lines; the statistics have their own (statistics_lines)
 
     def energy(x):
         sys = modal_system(beam, bed, num_modes=MODES, spheres_per_hole=2, granular=GranularClosure(*x))
