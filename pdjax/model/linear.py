@@ -21,8 +21,8 @@ import math
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import lineax as lx
+import numpy as np
 import optimistix as optx
 
 from pdjax import _linalg
@@ -309,7 +309,8 @@ def _granular_response(sys, w, force, structural, psd, band_hz, iterations):
         return _linalg.solve(dyn, rhs, plain=True)
 
     mass = sys.sphere_mass
-    phases = granular.column_phases(stats[:, None, None], sys.column_height[None], sys.column_speed[None])  # once, for all passes
+    # the lines' column phases, once for all passes
+    phases = granular.column_phases(stats[:, None, None], sys.column_height[None], sys.column_speed[None])
     stuck = 1e3 * limit / sys.stick_length / stats[0]  # a slider's dashpot where its node is a spring to 1e-3
 
     def update(y, _):

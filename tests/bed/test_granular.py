@@ -82,10 +82,15 @@ def test_seated_mass_equals_the_complex_tangent_it_rewrites():
         ours = granular.seated_mass(w, h, f, c, q, base)
         ref = direct(w, c, q, base)
         assert float(jnp.max(jnp.abs(ours - ref) / jnp.abs(ref))) < 1e-10, q
-        for arg in (2, 3) if q < 1e6 else (2,):  # d/dc (the speeds: softness), d/dQ (the loss; ~0 if lossless)
-            pick = (lambda fn: lambda c, q: jnp.sum(jnp.abs(fn(c, q)) ** 2))
-            ours_g = jax.grad(pick(lambda c, q: granular.seated_mass(w[::50], h, f, c, q, base)), arg - 2)(c, q)
-            ref_g = jax.grad(pick(lambda c, q: direct(w[::50], c, q, base)), arg - 2)(c, q)
+        def power(c, q, fn):
+            return jnp.sum(jnp.abs(fn(w[::50], h, f, c, q, base)) ** 2)
+
+        def reference(w, h, f, c, q, base):
+            return direct(w, c, q, base)
+
+        for arg in (0, 1) if q < 1e6 else (0,):  # d/dc (the speeds: softness), d/dQ (the loss; ~0 if lossless)
+            ours_g = jax.grad(power, arg)(c, q, granular.seated_mass)
+            ref_g = jax.grad(power, arg)(c, q, reference)
             assert jnp.allclose(ours_g, ref_g, rtol=1e-9, atol=0.0), (q, arg)
 
 
