@@ -194,13 +194,15 @@ def _stick_response(sys, w, base, force, weight, iterations):
 FIXED_POINT_RTOL = 1e-6
 
 #: The fixed point's derivative: the implicit function theorem's linear solve (I − ∂f/∂y)
-#: by matrix-free GMRES, a product with the pass's Jacobian per iteration, instead of
-#: materialising that Jacobian (one tangent per unknown, ~70): the reverse-mode gradient of
-#: the Table-4 objective costs half as much, equal to ~1e-15 (docs/MODEL.md §16). The pass is a
-#: contraction (~0.5 per pass at 10 N), so I − ∂f/∂y is well conditioned; a solve that fails
-#: raises, or gives NaN under ``traced_checks_as("nan")``.
-FIXED_POINT_ADJOINT = optx.ImplicitAdjoint(linear_solver=lx.GMRES(rtol=1e-10, atol=1e-14, restart=40,
-                                                                  stagnation_iters=40))
+#: by matrix-free BiCGStab, a product with the pass's Jacobian (or its transpose) per
+#: iteration, instead of materialising that Jacobian (one tangent per unknown, ~50): the
+#: reverse-mode gradient of the Table-4 objective 6× cheaper, a 4-tangent ``jacfwd`` 3.7×,
+#: equal to the LU solve's to ~1e-15 (docs/MODEL.md §16). Not GMRES: its QR is a LAPACK
+#: call ``jax.export`` cannot serialise, which would put the command line's granular
+#: ``damping`` back to tracing on every run. The pass is a contraction (~0.5 per pass at
+#: 10 N), so I − ∂f/∂y is well conditioned; a solve that fails raises, or gives NaN under
+#: ``traced_checks_as("nan")``.
+FIXED_POINT_ADJOINT = optx.ImplicitAdjoint(linear_solver=lx.BiCGStab(rtol=1e-10, atol=1e-14))
 
 
 def bed_impedance(sys: ModalSystem, w, lifted, coupling, loss, seated=None):

@@ -115,6 +115,46 @@ def test_dissipation_balances_input_power(beam, bands):
     assert float(power["impact"]) > float(power["shear"]) > 0.0
 
 
+EXPORT_SCRIPT = """
+import jax, jax.numpy as jnp
+from pdjax._validate import traced_checks_as
+from pdjax.bed.closure import GranularClosure
+from pdjax.bed.material import TUNGSTEN_CARBIDE
+from pdjax.bed.packing import ParticleBed
+from pdjax.model.linear import linear_frf
+from pdjax.model.system import modal_system
+from pdjax.paper.specimens import paper_beam
+
+beam, bed = paper_beam(), ParticleBed(TUNGSTEN_CARBIDE, 0.1e-3, 0.9)
+freqs = jnp.arange(600.0, 700.0, 4.0)
+
+def energy(x):
+    sys = modal_system(beam, bed, num_modes=3, spheres_per_hole=2, granular=GranularClosure(*x))
+    return jnp.sum(jnp.abs(linear_frf(sys, freqs, 10.0, 6400.0, 1024)[0]) ** 2)
+
+with traced_checks_as("nan"):
+    for fn in (energy, jax.grad(energy), jax.jacfwd(energy)):
+        jax.export.export(jax.jit(fn))(jnp.array([0.3, 0.05, 30.0, 0.01])).serialize()
+print("exported")
+"""
+
+
+def test_the_route_and_its_derivatives_can_be_exported():
+    """Under the command line's settings (``EQX_ON_ERROR=nan``, ``traced_checks_as("nan")``: no
+    host callback) the granular route, its gradient and its ``jacfwd`` (the command line's delta
+    method) export and serialise (``jax.export``): no custom call without a compatibility
+    guarantee (GMRES's LAPACK QR, for one) in them, so ``damping --closure granular`` keeps its
+    ahead-of-time entry."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "EQX_ON_ERROR": "nan", "JAX_ENABLE_X64": "1"}
+    run = subprocess.run([sys.executable, "-c", EXPORT_SCRIPT], capture_output=True, text=True, env=env,
+                         timeout=600)
+    assert run.returncode == 0 and "exported" in run.stdout, run.stderr[-2000:]
+
+
 def test_gradient_matches_finite_differences(beam, bands):
     """d/d parameter of the band-integrated |accelerance|² around mode 3, through the fixed point
     (implicit function theorem), for every closure parameter: finite, nonzero and equal to
