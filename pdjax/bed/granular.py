@@ -135,7 +135,7 @@ def seated_mass_at(w, phases, fractions, loss, base=None):
     tan z = (sin 2φ sech 2y − i tanh 2y)/(cos 2φ sech 2y + 1) (bounded for every y; a pole
     only at y = 0, cos 2φ = −1) and 1/z = (1 + iε)/(φ(1 + ε²)), in real arithmetic: an exp
     and an expm1 per column and line instead of a complex tangent and complex divisions (equal
-    to ~1e-15, ~2× faster)."""
+    to ~1e-15, to 1e-10 beside a lossless pole where both are ill-conditioned; ~2× faster)."""
     phase, sin2, cos2 = phases
     eps = 0.5 / loss
     y = phase * eps

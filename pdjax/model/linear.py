@@ -254,13 +254,14 @@ STATISTICS_FLOOR_HZ = 20.0
 def statistics_lines(band_hz, spacing=STATISTICS_SPACING, floor_hz=STATISTICS_FLOOR_HZ):
     """Lines (rad/s) over the whole force band 0–``band_hz`` and their quadrature weights Δω
     (rad/s), each (lines,), constants whatever is traced: the quadrature of the response
-    statistics of the granular closure (the lines of a damping fit cover only the modes' search
-    bands). Relative spacing δ = ``spacing`` above ``floor_hz`` f₀, even spacing δf₀ below: the
-    midpoints in u of equal cells on ω = ω₀ sinh(δu), dω/du = δ√(ω₀² + ω²), weighted by their
-    cells' widths, which sum to the band. The midpoint rule on a resonance of half-width ζω at spacing δω errs by
-    ~2 exp(−2πζ/δ): δ = 0.0025 integrates every resonance of ζ ≥ 0.004 above f₀ to ~1e-4
-    (2585 lines to 6.4 kHz; an even 1 Hz grid, 6400 lines, errs by 11 % at ζ = 0.003 and
-    150 Hz; docs/MODEL.md §18). ``spacing`` 0: that even grid at f₀ × 0.05."""
+    statistics of the granular closure (the lines of a damping fit cover only the modes'
+    search bands). Relative spacing δ = ``spacing`` above ``floor_hz`` f₀, even spacing δf₀
+    below: the midpoints in u of equal cells on ω = ω₀ sinh(δu), dω/du = δ√(ω₀² + ω²),
+    weighted by their cells' widths, which sum to the band. The midpoint rule on a resonance
+    of half-width ζω at spacing δω errs by ~2 exp(−2πζ/δ): δ = 0.0025 integrates every
+    resonance of ζ ≥ 0.004 above f₀ to ~1e-4 (2585 lines to 6.4 kHz; an even 1 Hz grid,
+    6400 lines, errs by 11 % at ζ = 0.003 and 150 Hz; docs/MODEL.md §18). ``spacing`` 0:
+    that even grid, at 0.05 f₀ (1 Hz)."""
     band = concrete(band_hz)
     if band is None:
         raise ValueError("band_hz (the force band) must be a concrete number, not traced")
