@@ -45,7 +45,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pdjax import io
+from pdjax import io, paper
 from pdjax.bed.material import TUNGSTEN_CARBIDE
 from pdjax.bed.packing import ParticleBed
 from pdjax.tasks import calibration, scale
@@ -257,8 +257,7 @@ def bench_single(closure, problem):
 
 
 def bench_sweep(closure, problem):
-    d = jnp.array([k[0] * 1e-3 for k in scale.TABLE4_KEYS])
-    p = jnp.array([k[1] for k in scale.TABLE4_KEYS])
+    d, p = paper.configurations(scale.TABLE4_KEYS)
     compile_s, fn = _compile(lambda c, d, p: scale.batched(c, problem, d, p), closure, d, p)
     run_s, z = _timed(fn, closure, d, p, repeat=5)
     return {"definition": "9 (diameter, packing) configurations of Table 4 x 3 measurement points = 27 "
@@ -317,8 +316,7 @@ def bench_memory(closure, problem, quick):
     time (``lax.map``), with and without ``jax.checkpoint`` around the per-configuration
     function: XLA's peak temporary bytes and the run time of each."""
     keys = scale.TABLE4_KEYS[:3] if quick else scale.TABLE4_KEYS
-    d = jnp.array([k[0] * 1e-3 for k in keys])
-    p = jnp.array([k[1] for k in keys])
+    d, p = paper.configurations(keys)
 
     def total(closure, checkpoint):
         one = functools.partial(scale.predict_one, closure, problem)  # the design route
@@ -423,8 +421,7 @@ def bench_granular(quick):
     from pdjax.tasks import closure_fit
 
     predict, level = closure_fit.predict_arrays, closure_fit.TEST_LEVEL_N
-    d = jnp.array([k[0] * 1e-3 for k in scale.TABLE4_KEYS])
-    p = jnp.array([k[1] for k in scale.TABLE4_KEYS])
+    d, p = paper.configurations(scale.TABLE4_KEYS)
     closure = load_granular()
     start = time.perf_counter()
     jax.block_until_ready(predict(closure, d, p, level))

@@ -319,8 +319,10 @@ def harmonic_response(bed: ParticleBed, wall: Material, radius, mass, gamma, fre
     speeds = column_speeds(bed, heights, softness, cohesion, gravity)
     base = wall_layer_stiffness(bed, wall, heights, cohesion, wall_softness, gravity)
 
+    phases = column_phases(w, heights, speeds)  # once, for all passes
+
     def ratio(loss):
-        return seated_mass(w, heights, fractions, speeds, loss, base)
+        return seated_mass_at(w, phases, fractions, loss, base)
 
     loss = seated_loss(0.0, micro_slip, gravity)
     for _ in range(passes):

@@ -24,9 +24,10 @@ from pdjax.paper.specimens import (
     specimen,
     specimen_system,
 )
-from pdjax.paper.tables import DIAMETERS_MM, KEYS, PACKINGS, load, log_error, score, table4
+from pdjax.paper.tables import DIAMETERS_MM, KEYS, PACKINGS, configurations, load, log_error, score, table4
 
 __all__ = ["ARRANGEMENTS", "BEAM_SETUP", "DIAMETERS_MM", "EMPTY_BEAM_DAMPING", "KEYS", "PACKINGS",
            "PARTIAL_FRACTION", "PARTIAL_FRACTION_PRINTED", "PLATE_SETUP", "POINT_2", "POINT_4", "PROTOCOLS",
-           "SOLID_BEAM_FREQUENCIES_HZ", "SPECIMENS", "arrangement", "arrangement_system", "load", "log_error",
+           "SOLID_BEAM_FREQUENCIES_HZ", "SPECIMENS", "arrangement", "arrangement_system", "configurations", "load",
+           "log_error",
            "paper_beam", "paper_plate", "score", "specimen", "specimen_system", "table4"]

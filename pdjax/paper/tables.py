@@ -9,12 +9,20 @@ import json
 import math
 from importlib import resources
 
+import numpy as np
+
 from pdjax._validate import PdjaxInputError
 
 #: The Table-4 grid: particle diameters (mm) and packing ratios tested, and their nine pairs.
 DIAMETERS_MM = (0.1, 0.3, 0.5)
 PACKINGS = (0.5, 0.9, 1.0)
 KEYS = tuple((d, p) for d in DIAMETERS_MM for p in PACKINGS)
+
+
+def configurations(keys):
+    """Table-4 ``keys`` [(diameter_mm, Θ), …] as arrays (diameters in m, packing ratios), float64."""
+    keys = list(keys)
+    return np.array([k[0] * 1e-3 for k in keys], float), np.array([float(k[1]) for k in keys])
 
 
 def load():

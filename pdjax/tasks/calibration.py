@@ -83,15 +83,10 @@ def from_unconstrained(theta):
                    jnp.exp(jnp.clip(theta[2], p_lo, p_hi)))
 
 
-def _configs(keys):
-    keys = list(keys)
-    return (jnp.array([k[0] * 1e-3 for k in keys]), jnp.array([float(k[1]) for k in keys]))
-
-
 def _data(keys, measured=None):
     """(diameters m, packings, measured ζ) of ``keys`` from ``measured`` (default Table 4)."""
     table = paper.table4("experiment") if measured is None else measured
-    return (*_configs(keys), jnp.array([table[k] for k in keys]))
+    return (*paper.configurations(keys), jnp.array([table[k] for k in keys]))
 
 
 def beam_bands(beam):
@@ -108,7 +103,7 @@ def predict(closure: Closure, keys, beam: Beam | None = None, material=TUNGSTEN_
     """
     beam = paper_beam() if beam is None else beam
     bands = beam_bands(beam) if bands is None else bands
-    return predict_arrays(closure, *_configs(keys), beam, bands, material)
+    return predict_arrays(closure, *paper.configurations(keys), beam, bands, material)
 
 
 def predict_arrays(closure, diameters, packings, beam, bands, material=TUNGSTEN_CARBIDE):

@@ -143,10 +143,7 @@ def predict_arrays(closure: GranularClosure, diameters, packings, force_rms=TEST
 def predict(closure: GranularClosure, keys, force_rms=TEST_LEVEL_N):
     """ζ of modes 1–5, (len(keys), 5), of the paper's beam with WC beds ``keys`` =
     [(diameter_mm, Θ), …] under ``closure`` at ``force_rms`` N (the fit's host damping)."""
-    keys = list(keys)
-    d = jnp.array([k[0] * 1e-3 for k in keys])
-    p = jnp.array([float(k[1]) for k in keys])
-    return np.asarray(predict_arrays(closure, d, p, force_rms))
+    return np.asarray(predict_arrays(closure, *paper.configurations(keys), force_rms))
 
 
 def default_start():
@@ -164,7 +161,7 @@ def fit(keys=None, start=None, steps=8, force_rms=TEST_LEVEL_N, progress=None):
     if missing:
         raise PdjaxInputError(f"keys {missing} have no visible measurement; allowed: {sorted(table)}")
     measured = np.array([table[k] for k in keys])
-    data = (jnp.array([k[0] * 1e-3 for k in keys]), jnp.array([float(k[1]) for k in keys]), jnp.asarray(measured),
+    data = (*paper.configurations(keys), jnp.asarray(measured),
             jnp.asarray(log_sigma(measured)), jnp.asarray(force_rms, jnp.float64))
     jac = _functions()[1]
     theta = to_theta(default_start() if start is None else start)

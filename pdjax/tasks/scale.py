@@ -175,7 +175,6 @@ def evaluate(diameters, packings, closure=None, problem=None, chunk=8, mesh=None
 def table4_sweep(closure=None, problem=None, **kwargs):
     """The Table-4 sweep: the 9 (diameter, Θ) configurations × 3 measurement points = 27
     predictions of ζ modes 1–5, shape (9, 3, 5), as one batched evaluation."""
-    d = [k[0] * 1e-3 for k in TABLE4_KEYS]
-    p = [k[1] for k in TABLE4_KEYS]
+    d, p = paper.configurations(TABLE4_KEYS)
     kwargs.setdefault("chunk", 10)  # 9 configurations in one chunk (10: divisible by 1 or 2 devices)
     return evaluate(d, p, closure, problem, **kwargs)
